@@ -1,0 +1,40 @@
+#include "core/config/config.h"
+
+#include "core/util/files.h"
+#include "core/util/json_fields.h"
+
+namespace noctua {
+
+Status NoctuaConfig::Validate() const {
+  NOCTUA_RETURN_IF_ERROR(camera.Validate().WithContext("camera"));
+  NOCTUA_RETURN_IF_ERROR(ransac.Validate());
+  NOCTUA_RETURN_IF_ERROR(train.Validate());
+  return Status::Ok();
+}
+
+void NoctuaConfig::VisitFields(FieldVisitor& v) {
+  v.Nested("camera", camera, "stereo camera intrinsics, depth range and mounting");
+  v.Nested("ransac", ransac, "inference-time outlier rejection");
+  v.Nested("train", train, "losses, optimiser and schedule");
+}
+
+StatusOr<NoctuaConfig> ParseConfig(const std::string& json_text, const std::string& origin) {
+  NoctuaConfig config;
+  NOCTUA_RETURN_IF_ERROR(ReadJsonFields(json_text, origin, &config));
+  NOCTUA_RETURN_IF_ERROR(config.Validate().WithContext(origin));
+  return config;
+}
+
+StatusOr<NoctuaConfig> LoadConfig(const std::string& path,
+                                  const std::vector<std::string>& overrides) {
+  NoctuaConfig config;
+  if (!path.empty()) {
+    NOCTUA_ASSIGN_OR_RETURN(std::string text, ReadFileToString(path));
+    NOCTUA_RETURN_IF_ERROR(ReadJsonFields(text, path, &config));
+  }
+  for (const std::string& o : overrides) NOCTUA_RETURN_IF_ERROR(ApplyOverride(o, &config));
+  NOCTUA_RETURN_IF_ERROR(config.Validate().WithContext(path.empty() ? "config" : path));
+  return config;
+}
+
+}  // namespace noctua

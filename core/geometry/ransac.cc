@@ -1,0 +1,211 @@
+#include "core/geometry/ransac.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include <fmt/format.h>
+
+#include "core/geometry/svd_pose.h"
+
+namespace noctua {
+namespace {
+
+// Unbiased integer in [0, n) from a 64-bit engine. std::uniform_int_distribution is
+// implementation-defined; this keeps results identical across standard libraries.
+uint64_t UniformBelow(std::mt19937_64& rng, uint64_t n) {
+  const uint64_t limit = UINT64_MAX - (UINT64_MAX % n);
+  uint64_t x;
+  do {
+    x = rng();
+  } while (x >= limit);
+  return x % n;
+}
+
+struct Score {
+  int inliers = 0;
+  double residual = 0;  // sum of squared errors of the inliers, to break ties
+  bool Better(const Score& o) const {
+    return inliers > o.inliers || (inliers == o.inliers && residual < o.residual);
+  }
+};
+
+Score Evaluate(const SE3& T, const Eigen::Matrix3Xd& P, const Eigen::Matrix3Xd& Q,
+               const std::vector<int>& candidates, double threshold_sq,
+               std::vector<int>* inliers) {
+  Score s;
+  if (inliers) inliers->clear();
+  const Eigen::Matrix3d& R = T.rotation();
+  const Eigen::Vector3d& t = T.translation();
+  for (int i : candidates) {
+    const double e = (R * P.col(i) + t - Q.col(i)).squaredNorm();
+    if (e < threshold_sq) {
+      ++s.inliers;
+      s.residual += e;
+      if (inliers) inliers->push_back(i);
+    }
+  }
+  return s;
+}
+
+int RequiredIterations(double inlier_ratio, int sample_size, double confidence) {
+  const double p_clean = std::pow(inlier_ratio, sample_size);
+  if (p_clean >= 1.0) return 1;
+  if (p_clean <= 0.0) return INT32_MAX;
+  const double n = std::log(1.0 - confidence) / std::log(1.0 - p_clean);
+  return n >= static_cast<double>(INT32_MAX) ? INT32_MAX : static_cast<int>(std::ceil(n));
+}
+
+}  // namespace
+
+std::string_view RansacOutcomeName(RansacOutcome outcome) {
+  switch (outcome) {
+    case RansacOutcome::kSuccess: return "localized";
+    case RansacOutcome::kTooFewPoints: return "too few points";
+    case RansacOutcome::kDegenerate: return "degenerate samples";
+    case RansacOutcome::kTooFewInliers: return "too few inliers";
+  }
+  return "unknown";
+}
+
+Status RansacOptions::Validate() const {
+  if (iterations < 1) return InvalidArgumentError("ransac.iterations: must be >= 1");
+  if (sample_size < 3) return InvalidArgumentError("ransac.sample_size: must be >= 3");
+  if (!std::isfinite(inlier_threshold) || inlier_threshold <= 0) {
+    return InvalidArgumentError("ransac.inlier_threshold: must be finite and > 0");
+  }
+  if (!(early_exit_ratio > 0 && early_exit_ratio <= 1.0)) {
+    return InvalidArgumentError("ransac.early_exit_ratio: must be in (0, 1]");
+  }
+  if (min_inliers < 3) return InvalidArgumentError("ransac.min_inliers: must be >= 3");
+  if (!(confidence > 0 && confidence < 1.0)) {
+    return InvalidArgumentError("ransac.confidence: must be in (0, 1)");
+  }
+  if (max_iterations < iterations) {
+    return InvalidArgumentError("ransac.max_iterations: must be >= ransac.iterations");
+  }
+  if (refit_rounds < 1) return InvalidArgumentError("ransac.refit_rounds: must be >= 1");
+  return Status::Ok();
+}
+
+void RansacOptions::VisitFields(FieldVisitor& v) {
+  v.Field("iterations", iterations, "hypotheses drawn (the minimum when adaptive)");
+  v.Field("sample_size", sample_size, "correspondences per hypothesis");
+  v.Field("inlier_threshold", inlier_threshold, "3D error below which a match is an inlier (m)");
+  v.Field("early_exit_ratio", early_exit_ratio, "stop once this inlier fraction is reached");
+  v.Field("min_inliers", min_inliers, "fewer inliers: the pair is reported as not localized");
+  v.Field("adaptive", adaptive, "raise the iteration count from the observed inlier ratio");
+  v.Field("confidence", confidence, "adaptive: probability of drawing one clean sample");
+  v.Field("max_iterations", max_iterations, "adaptive: upper bound on hypotheses");
+  v.Field("local_refinement", local_refinement, "refit each new best hypothesis on its inliers");
+  v.Field("refit_rounds", refit_rounds, "refits of the final pose on its inliers");
+  v.Field("seed", seed, "random seed (results are reproducible for a seed)");
+}
+
+StatusOr<RansacResult> RunRansac(const Eigen::Matrix3Xd& P, const Eigen::Matrix3Xd& Q,
+                                 const Eigen::VectorXd& w, const RansacOptions& opt) {
+  NOCTUA_RETURN_IF_ERROR(opt.Validate());
+  const Eigen::Index n = P.cols();
+  if (Q.cols() != n || w.size() != n) {
+    return InvalidArgumentError(fmt::format("ransac: {} source points, {} target points, {} weights",
+                                            n, Q.cols(), w.size()));
+  }
+  if (!P.allFinite() || !Q.allFinite()) return InvalidArgumentError("ransac: non-finite points");
+  std::vector<int> candidates;
+  candidates.reserve(static_cast<size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (!std::isfinite(w(i)) || w(i) < 0) {
+      return InvalidArgumentError(
+          fmt::format("ransac: weights[{}] = {} must be finite and >= 0", i, w(i)));
+    }
+    if (w(i) > 0) candidates.push_back(static_cast<int>(i));
+  }
+
+  RansacResult result;
+  result.inlier_mask.assign(static_cast<size_t>(n), 0);
+  result.num_candidates = static_cast<int>(candidates.size());
+  const int m = static_cast<int>(candidates.size());
+  if (m < opt.sample_size || m < opt.min_inliers) {
+    result.outcome = RansacOutcome::kTooFewPoints;
+    return result;
+  }
+
+  const double thr_sq = opt.inlier_threshold * opt.inlier_threshold;
+  std::mt19937_64 rng(static_cast<uint64_t>(opt.seed));
+  std::vector<int> pool = candidates;  // partially shuffled for each sample
+  std::vector<int> sample(static_cast<size_t>(opt.sample_size));
+  std::vector<int> inliers, best_inliers;
+  Score best;
+  bool have_model = false;
+  SE3 best_T;
+  int needed = opt.iterations;
+  int it = 0;
+  while (it < needed) {
+    ++it;
+    for (int k = 0; k < opt.sample_size; ++k) {  // partial Fisher-Yates: k-th pick
+      const int j = k + static_cast<int>(UniformBelow(rng, static_cast<uint64_t>(m - k)));
+      std::swap(pool[static_cast<size_t>(k)], pool[static_cast<size_t>(j)]);
+      sample[static_cast<size_t>(k)] = pool[static_cast<size_t>(k)];
+    }
+    StatusOr<SE3> T = WeightedSvdPoseSubset(P, Q, w, sample);
+    if (!T.ok()) continue;  // degenerate sample
+    Score s = Evaluate(*T, P, Q, candidates, thr_sq, &inliers);
+    if (!have_model || s.Better(best)) {
+      have_model = true;
+      best = s;
+      best_T = *T;
+      best_inliers = inliers;
+      if (opt.local_refinement && static_cast<int>(inliers.size()) >= opt.sample_size) {
+        StatusOr<SE3> refined = WeightedSvdPoseSubset(P, Q, w, inliers);
+        if (refined.ok()) {
+          Score rs = Evaluate(*refined, P, Q, candidates, thr_sq, &inliers);
+          if (rs.Better(best)) {
+            best = rs;
+            best_T = *refined;
+            best_inliers = inliers;
+          }
+        }
+      }
+      const double ratio = static_cast<double>(best.inliers) / m;
+      if (ratio > opt.early_exit_ratio) break;
+      if (opt.adaptive) {
+        needed = std::clamp(RequiredIterations(ratio, opt.sample_size, opt.confidence),
+                            opt.iterations, opt.max_iterations);
+      }
+    }
+  }
+  result.iterations = it;
+  if (!have_model) {
+    result.outcome = RansacOutcome::kDegenerate;
+    return result;
+  }
+  result.num_inliers = best.inliers;
+  if (best.inliers < opt.min_inliers) {
+    result.outcome = RansacOutcome::kTooFewInliers;
+    return result;
+  }
+
+  // Refit on all inliers until the inlier set stops changing.
+  for (int round = 0; round < opt.refit_rounds; ++round) {
+    StatusOr<SE3> refit = WeightedSvdPoseSubset(P, Q, w, best_inliers);
+    if (!refit.ok()) break;  // inliers degenerate: keep the sample's model
+    Score s = Evaluate(*refit, P, Q, candidates, thr_sq, &inliers);
+    const bool stable = inliers == best_inliers;
+    if (s.inliers < opt.min_inliers) break;
+    best_T = *refit;
+    best = s;
+    best_inliers = inliers;
+    if (stable) break;
+  }
+  result.num_inliers = best.inliers;
+  if (best.inliers < opt.min_inliers) {
+    result.outcome = RansacOutcome::kTooFewInliers;
+    return result;
+  }
+  result.outcome = RansacOutcome::kSuccess;
+  result.T = best_T;
+  for (int i : best_inliers) result.inlier_mask[static_cast<size_t>(i)] = 1;
+  return result;
+}
+
+}  // namespace noctua

@@ -1,0 +1,41 @@
+// The "train" config section: loss weights, optimiser and schedule. Defaults are the
+// paper's values (what-to-learn.tex, Training and Inference) and, where the paper is silent,
+// the public FeatNet code's (method.md sections 5 and 6).
+#ifndef NOCTUA_CORE_TRAIN_TRAIN_OPTIONS_H_
+#define NOCTUA_CORE_TRAIN_TRAIN_OPTIONS_H_
+
+#include <cstdint>
+
+#include "core/util/fields.h"
+#include "core/util/status.h"
+
+namespace noctua {
+
+struct LossWeights {
+  double style = 1e-5;     // lambda_1
+  double content = 1e-5;   // lambda_2
+  double pose = 10.0;      // lambda_3
+  double keypoint = 2.0;   // lambda_4
+  double rotation = 10.0;  // lambda inside the pose loss, on |C C_hat^T - 1|^2
+  void VisitFields(FieldVisitor& v);
+};
+
+struct TrainOptions {
+  LossWeights weights;
+  double learning_rate = 1e-5;    // Adam; the public FeatNet-only setting is 1e-4
+  int epochs = 100;
+  int batch_size = 2;             // pairs per optimiser step (global, across workers)
+  double grad_clip_norm = 2.0;    // 0 disables clipping
+  int keypoint_only_epochs = 0;   // public warm-up: pose loss switched on after these
+  double outlier_tolerance = 3.0; // training outlier rejection: planar vehicle-frame error (m)
+  int min_inliers = 6;            // fewer ground-truth inliers: the pair is skipped
+  double match_temperature = 100.0;  // tau of the soft matcher (public: 1 / 0.01)
+  int64_t seed = 0;
+
+  Status Validate() const;
+  void VisitFields(FieldVisitor& v);
+};
+
+}  // namespace noctua
+
+#endif  // NOCTUA_CORE_TRAIN_TRAIN_OPTIONS_H_

@@ -1,0 +1,20 @@
+#include "proto/convert/status_convert.h"
+
+namespace noctua {
+
+grpc::Status ToGrpcStatus(const Status& status) {
+  if (status.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(static_cast<int>(status.code())),
+                      status.message());
+}
+
+Status FromGrpcStatus(const grpc::Status& status) {
+  if (status.ok()) return Status::Ok();
+  const int code = static_cast<int>(status.error_code());
+  if (code < 0 || code > static_cast<int>(StatusCode::kUnauthenticated)) {
+    return UnknownError(status.error_message());
+  }
+  return Status(static_cast<StatusCode>(code), status.error_message());
+}
+
+}  // namespace noctua

@@ -1,0 +1,83 @@
+#include "server/grpc_server.h"
+
+#include <signal.h>
+
+#include <fmt/format.h>
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <spdlog/spdlog.h>
+
+#include "core/util/files.h"
+
+namespace noctua {
+
+void AddServerFlags(CLI::App* app, ServerFlags* f) {
+  app->add_option("--listen", f->listen, "Address to serve on (host:port; port 0 = any free port)")
+      ->capture_default_str();
+  app->add_option("--port-file", f->port_file,
+                  "Write the bound port to this file once listening (for scripts and tests)");
+  app->add_option("--max-message-mb", f->max_message_mb, "Largest request message accepted (MiB)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1024));
+  app->add_option("--shutdown-grace", f->shutdown_grace_s,
+                  "Seconds in-flight calls may take after SIGTERM")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+}
+
+void ServerShell::BlockShutdownSignals() {
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGTERM);
+  sigaddset(&set, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &set, nullptr);
+}
+
+Status ServerShell::Start(const std::vector<grpc::Service*>& services) {
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(flags_.listen, grpc::InsecureServerCredentials(), &port_);
+  builder.SetMaxReceiveMessageSize(flags_.max_message_mb * 1024 * 1024);
+  for (grpc::Service* s : services) builder.RegisterService(s);
+  server_ = builder.BuildAndStart();
+  if (!server_ || port_ == 0) {
+    return UnavailableError(fmt::format("--listen {}: could not bind", flags_.listen));
+  }
+  spdlog::info("listening on {} (port {})", flags_.listen, port_);
+  if (!flags_.port_file.empty()) {
+    NOCTUA_RETURN_IF_ERROR(WriteFileAtomic(flags_.port_file, std::to_string(port_) + "\n")
+                               .WithContext("--port-file"));
+  }
+  return Status::Ok();
+}
+
+void ServerShell::SetServing(bool serving, const std::vector<std::string>& service_names) {
+  grpc::HealthCheckServiceInterface* health = server_->GetHealthCheckService();
+  if (!health) return;
+  health->SetServingStatus(serving);
+  for (const std::string& name : service_names) health->SetServingStatus(name, serving);
+}
+
+void ServerShell::WaitForShutdownSignal() {
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGTERM);
+  sigaddset(&set, SIGINT);
+  int sig = 0;
+  sigwait(&set, &sig);
+  spdlog::info("received {}, shutting down (grace {} s)", sig == SIGTERM ? "SIGTERM" : "SIGINT",
+               flags_.shutdown_grace_s);
+  Shutdown();
+}
+
+void ServerShell::Shutdown() {
+  if (!server_) return;
+  SetServing(false);
+  server_->Shutdown(std::chrono::system_clock::now() +
+                    std::chrono::milliseconds(static_cast<int64_t>(flags_.shutdown_grace_s * 1e3)));
+  server_->Wait();
+  server_.reset();
+}
+
+}  // namespace noctua

@@ -1,0 +1,58 @@
+// The process shell shared by noctua-coordinator and noctua-localizer: one gRPC server with
+// grpc.health.v1 and server reflection, bound to --listen (port 0 picks a free port, which
+// is logged and optionally written to --port-file), stopped gracefully on SIGTERM/SIGINT.
+// Thread-safety: a ServerShell is driven by main()'s thread; the gRPC server it owns runs
+// its own threads.
+#ifndef NOCTUA_SERVER_GRPC_SERVER_H_
+#define NOCTUA_SERVER_GRPC_SERVER_H_
+
+#include <chrono>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <grpcpp/grpcpp.h>
+
+#include "core/util/status.h"
+
+namespace noctua {
+
+struct ServerFlags {
+  std::string listen = "127.0.0.1:0";
+  std::string port_file;         // written with the bound port once listening
+  int max_message_mb = 64;       // receive limit for one message
+  double shutdown_grace_s = 10;  // in-flight calls get this long after SIGTERM
+};
+
+void AddServerFlags(CLI::App* app, ServerFlags* flags);
+
+class ServerShell {
+ public:
+  // Blocks SIGTERM and SIGINT in the calling thread, so threads started afterwards (gRPC's)
+  // inherit the mask and the signals reach WaitForShutdownSignal. Call first in main().
+  static void BlockShutdownSignals();
+
+  explicit ServerShell(ServerFlags flags) : flags_(std::move(flags)) {}
+
+  // `services` are not owned and must outlive the shell.
+  Status Start(const std::vector<grpc::Service*>& services);
+  int port() const { return port_; }
+  grpc::Server* server() { return server_.get(); }
+
+  // Sets the overall health status ("" service) and the named services' statuses.
+  void SetServing(bool serving, const std::vector<std::string>& service_names = {});
+
+  // Blocks until SIGTERM or SIGINT arrives, then shuts down with the grace period.
+  void WaitForShutdownSignal();
+  void Shutdown();
+
+ private:
+  ServerFlags flags_;
+  std::unique_ptr<grpc::Server> server_;
+  int port_ = 0;
+};
+
+}  // namespace noctua
+
+#endif  // NOCTUA_SERVER_GRPC_SERVER_H_
