@@ -1,7 +1,8 @@
 # proto/: every .proto under proto/ compiles into one library, noctua_proto, with the gRPC
 # stubs; proto/convert/ holds the only code where generated types meet core types.
 
-file(GLOB_RECURSE NOCTUA_PROTO_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/noctua/*.proto)
+file(GLOB_RECURSE NOCTUA_PROTO_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/noctua/*.proto
+     ${CMAKE_CURRENT_SOURCE_DIR}/grpc/*.proto)
 set(_gen ${CMAKE_CURRENT_BINARY_DIR}/gen)
 file(MAKE_DIRECTORY ${_gen})
 set(_srcs)

@@ -7,6 +7,8 @@
 namespace noctua {
 
 void AddCommonFlags(CLI::App* app, CommonFlags* flags) {
+  // Wide enough that "--listen TEXT=0.0.0.0:50051" keeps a gap before its description.
+  app->get_formatter()->column_width(40);
   app->add_option("--log-level", flags->log_level,
                   "Log verbosity: " + std::string(kLogLevels))
       ->capture_default_str();

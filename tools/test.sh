@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# The README's test command (and CI's): installs what is missing, builds, runs every test
+# suite, then rebuilds the torch-free code with ASan + UBSan and runs its tests again.
+# Exits non-zero on any failed, skipped or not-run test.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+jobs="${NOCTUA_JOBS:-$(nproc)}"
+export MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=68719476736  # torch on CPU: keep buffers
+
+run_ctest() {  # run_ctest <build dir> <label for messages>
+  local dir="$1" what="$2" log
+  log="$(mktemp)"
+  set +e
+  ctest --test-dir "$dir" -j "$jobs" --output-on-failure --timeout 600 2>&1 | tee "$log"
+  local rc=${PIPESTATUS[0]}
+  set -e
+  if [ "$rc" -ne 0 ]; then
+    echo "test.sh: $what: ctest failed (exit $rc)" >&2
+    exit "$rc"
+  fi
+  # A skipped or not-run test is a failure here: nothing may pass by not running.
+  if grep -qE '\*\*\*Skipped|Not Run|No tests were found' "$log"; then
+    echo "test.sh: $what: some tests were skipped or did not run" >&2
+    exit 1
+  fi
+  rm -f "$log"
+}
+
+echo "== build (RelWithDebInfo, with torch)"
+NOCTUA_BUILD_DIR="$root/build" "$root/tools/build.sh" -DNOCTUA_WITH_TORCH=ON -DNOCTUA_SANITIZE=OFF
+echo "== tests"
+run_ctest "$root/build" "main build"
+
+if [ "${NOCTUA_SKIP_SANITIZE:-0}" != "1" ]; then
+  echo "== build (ASan + UBSan, torch-free)"
+  NOCTUA_BUILD_DIR="$root/build-sanitize" "$root/tools/build.sh" -DNOCTUA_WITH_TORCH=OFF \
+    -DNOCTUA_SANITIZE=ON -DNOCTUA_BUILD_BENCH=OFF -DCMAKE_BUILD_TYPE=Debug
+  echo "== tests under sanitizers"
+  ASAN_OPTIONS="detect_leaks=0:abort_on_error=1" UBSAN_OPTIONS="print_stacktrace=1" \
+    run_ctest "$root/build-sanitize" "sanitizer build"
+fi
+echo "test.sh: all tests passed"
