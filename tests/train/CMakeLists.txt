@@ -1,3 +1,4 @@
 if(NOCTUA_WITH_TORCH)
-  noctua_add_test(checkpoint_test SOURCES checkpoint_test.cc LIBS noctua_train)
+  noctua_add_test(train_state_test SOURCES checkpoint_test.cc module_state_test.cc
+    LIBS noctua_train)
 endif()
