@@ -7,8 +7,9 @@
 namespace noctua {
 
 void AddCommonFlags(CLI::App* app, CommonFlags* flags) {
-  // Wide enough that "--listen TEXT=0.0.0.0:50051" keeps a gap before its description.
-  app->get_formatter()->column_width(40);
+  // Wide enough that specs like "--shutdown-grace FLOAT:NONNEGATIVE=10" keep a gap before
+  // their description (tests/binaries checks every flag line).
+  app->get_formatter()->column_width(50);
   app->add_option("--log-level", flags->log_level,
                   "Log verbosity: " + std::string(kLogLevels))
       ->capture_default_str();
