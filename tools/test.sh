@@ -36,7 +36,7 @@ if [ "${NOCTUA_SKIP_SANITIZE:-0}" != "1" ]; then
   NOCTUA_BUILD_DIR="$root/build-sanitize" "$root/tools/build.sh" -DNOCTUA_WITH_TORCH=OFF \
     -DNOCTUA_SANITIZE=ON -DNOCTUA_BUILD_BENCH=OFF -DCMAKE_BUILD_TYPE=Debug
   echo "== tests under sanitizers"
-  ASAN_OPTIONS="detect_leaks=0:abort_on_error=1" UBSAN_OPTIONS="print_stacktrace=1" \
+  ASAN_OPTIONS="detect_leaks=1:abort_on_error=1" UBSAN_OPTIONS="print_stacktrace=1" \
     run_ctest "$root/build-sanitize" "sanitizer build"
 fi
 echo "test.sh: all tests passed"

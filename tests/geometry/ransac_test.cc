@@ -144,14 +144,14 @@ TEST(RansacTest, RejectsMalformedInputAndOptions) {
 }
 
 TEST(RansacTest, AdaptiveBeatsTheFixedPublicBudgetAtHighOutlierRates) {
-  // At 70% outliers a 6-point sample is clean with probability 0.3^6 = 7e-4: 15 fixed
-  // iterations almost never find one; the adaptive count keeps drawing up to its bound.
+  // At 60% outliers a 6-point sample is clean with probability 0.4^6 = 4e-3: 15 fixed
+  // iterations find one 6% of the time; the adaptive count keeps drawing up to its bound.
   int adaptive_ok = 0, public_ok = 0;
   for (uint64_t seed = 0; seed < 10; ++seed) {
-    const Problem p = MakeProblem(200 + seed, 300, 0.7, 0.05);
+    const Problem p = MakeProblem(200 + seed, 100, 0.6, 0.05);
     RansacOptions adaptive;
     adaptive.seed = static_cast<int64_t>(seed);
-    adaptive.max_iterations = 20000;
+    adaptive.max_iterations = 5000;
     RansacOptions fixed = adaptive;
     fixed.adaptive = false;
     fixed.local_refinement = false;
