@@ -5,7 +5,13 @@
 
 #include <CLI/CLI.hpp>
 
+#include "client/data_command.h"
 #include "client/demo_command.h"
+#ifdef NOCTUA_HAVE_TORCH
+#include "client/eval_command.h"
+#include "client/train_command.h"
+#endif
+#include "client/synth_command.h"
 #include "core/config/command_line.h"
 #include "core/util/json_fields.h"
 
@@ -38,6 +44,12 @@ int Main(int argc, char** argv) {
   std::function<int()> run;
   AddConfigCommand(&app, &common, &run);
   AddDemoCommand(&app, &common, &run);
+  AddDataCommand(&app, &common, &run);
+  AddSynthCommands(&app, &common, &run);
+#ifdef NOCTUA_HAVE_TORCH
+  AddTrainCommand(&app, &common, &run);
+  AddEvalCommand(&app, &common, &run);
+#endif
   NOCTUA_CLI_PARSE(app, argc, argv);
   return run ? run() : 0;
 }

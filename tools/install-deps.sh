@@ -12,6 +12,13 @@ pkgs=(
   libopencv-dev libeigen3-dev libspdlog-dev libfmt-dev libgloo-dev
   libgtest-dev libgmock-dev nlohmann-json3-dev libcli11-dev
   libpng-dev libjpeg-dev zlib1g-dev
+  # noctua synth: Google Benchmark; texture photographs (docs/synth.md lists each and its licence)
+  libbenchmark-dev opencv-doc python3-skimage
+  # noctua-localizer tests (issue 6): an independent Python gRPC client, the libFuzzer build
+  # (tools/fuzz-localize.sh), openssl for the TLS test's self-signed certificate
+  python3-grpcio python3-grpc-tools clang libclang-rt-14-dev openssl
+  # models: the VGG16 import test exports a torchvision VGG16 (tools/convert_vgg16.py)
+  python3-torchvision
 )
 # shellcheck disable=SC2206
 pkgs+=(${NOCTUA_DEPS_EXTRA:-})

@@ -9,6 +9,10 @@ Status NoctuaConfig::Validate() const {
   NOCTUA_RETURN_IF_ERROR(camera.Validate().WithContext("camera"));
   NOCTUA_RETURN_IF_ERROR(ransac.Validate());
   NOCTUA_RETURN_IF_ERROR(train.Validate());
+  NOCTUA_RETURN_IF_ERROR(data.Validate());
+  NOCTUA_RETURN_IF_ERROR(synth.Validate());
+  NOCTUA_RETURN_IF_ERROR(features.Validate());
+  NOCTUA_RETURN_IF_ERROR(models.Validate());
   return Status::Ok();
 }
 
@@ -16,6 +20,10 @@ void NoctuaConfig::VisitFields(FieldVisitor& v) {
   v.Nested("camera", camera, "stereo camera intrinsics, depth range and mounting");
   v.Nested("ransac", ransac, "inference-time outlier rejection");
   v.Nested("train", train, "losses, optimiser and schedule");
+  v.Nested("data", data, "dataset, pair protocol, SGBM disparity and loader");
+  v.Nested("synth", synth, "the day/night world renderer (noctua synth)");
+  v.Nested("models", models, "network architecture and loss-form choices");
+  v.Nested("features", features, "classical features (SURF, SIFT, ORB) and dense SURF maps");
 }
 
 StatusOr<NoctuaConfig> ParseConfig(const std::string& json_text, const std::string& origin) {

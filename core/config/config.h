@@ -10,8 +10,12 @@
 #include <string>
 #include <vector>
 
+#include "core/data/data_options.h"
+#include "core/data/synth/synth_options.h"
+#include "core/features/feature_options.h"
 #include "core/geometry/camera_options.h"
 #include "core/geometry/ransac.h"
+#include "core/models/model_options.h"
 #include "core/train/train_options.h"
 #include "core/util/fields.h"
 #include "core/util/status.h"
@@ -22,6 +26,10 @@ struct NoctuaConfig {
   CameraOptions camera;
   RansacOptions ransac;
   TrainOptions train;
+  DataOptions data;
+  SynthOptions synth;
+  FeatureOptions features;
+  ModelOptions models;
 
   // Checks every section; the first problem found, naming its field.
   Status Validate() const;

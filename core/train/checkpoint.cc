@@ -104,6 +104,7 @@ std::string SerializeCheckpoint(const Checkpoint& ck, Status* status) {
   *status = Status::Ok();
   json header;
   header["method"] = ck.meta.method;
+  header["stage"] = ck.meta.stage;
   header["epoch"] = ck.meta.epoch;
   header["step"] = ck.meta.step;
   header["config"] = ck.meta.config_json;
@@ -195,6 +196,7 @@ StatusOr<Checkpoint> ParseCheckpoint(const std::string& in, const std::string& o
       return loss("end marker missing");
     }
     ck.meta.method = header.at("method").get<std::string>();
+    ck.meta.stage = header.at("stage").get<int64_t>();
     ck.meta.epoch = header.at("epoch").get<int64_t>();
     ck.meta.step = header.at("step").get<int64_t>();
     ck.meta.config_json = header.at("config").get<std::string>();

@@ -26,7 +26,8 @@ inline constexpr uint32_t kCheckpointFormatVersion = 1;
 
 struct CheckpointMeta {
   std::string method;         // registry name: "joint", "featnet", ...
-  int64_t epoch = 0;          // completed epochs
+  int64_t stage = 0;          // training stage (two-stage methods: 0, then 1)
+  int64_t epoch = 0;          // completed epochs of that stage
   int64_t step = 0;           // optimiser steps taken
   std::string config_json;    // the NoctuaConfig the run used
   std::string manifest_hash;  // hash of the data manifest trained on

@@ -20,6 +20,7 @@ void LossWeights::VisitFields(FieldVisitor& v) {
   v.Field("pose", pose, "lambda_3, pose loss");
   v.Field("keypoint", keypoint, "lambda_4, keypoint loss");
   v.Field("rotation", rotation, "lambda of the rotation term inside the pose loss");
+  v.Field("surf", surf, "transnet-surf: weight of the dense SURF L1 loss");
 }
 
 Status TrainOptions::Validate() const {
@@ -28,6 +29,7 @@ Status TrainOptions::Validate() const {
   NOCTUA_RETURN_IF_ERROR(NonNegative("train.weights.pose", weights.pose));
   NOCTUA_RETURN_IF_ERROR(NonNegative("train.weights.keypoint", weights.keypoint));
   NOCTUA_RETURN_IF_ERROR(NonNegative("train.weights.rotation", weights.rotation));
+  NOCTUA_RETURN_IF_ERROR(NonNegative("train.weights.surf", weights.surf));
   if (!std::isfinite(learning_rate) || learning_rate <= 0) {
     return InvalidArgumentError("train.learning_rate: must be finite and > 0");
   }

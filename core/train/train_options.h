@@ -17,6 +17,7 @@ struct LossWeights {
   double pose = 10.0;      // lambda_3
   double keypoint = 2.0;   // lambda_4
   double rotation = 10.0;  // lambda inside the pose loss, on |C C_hat^T - 1|^2
+  double surf = 1.0;       // transnet-surf: the dense SURF L1 term (Porav et al.; no paper value)
   void VisitFields(FieldVisitor& v);
 };
 

@@ -1,0 +1,237 @@
+// Options of the classical feature rows (SURF, SIFT, ORB), their stereo front end and the dense,
+// differentiable SURF responses of the TransNet + SURF loss. Defaults are OpenCV's SURF defaults
+// (scaled to grey images in [0, 1]), method.md sections 1 and 9, and docs/surf.md.
+//
+// Header-only on purpose (no OpenCV, no torch): the config tree includes it without linking the
+// feature libraries. Thread-safety: value types.
+#ifndef NOCTUA_CORE_FEATURES_FEATURE_OPTIONS_H_
+#define NOCTUA_CORE_FEATURES_FEATURE_OPTIONS_H_
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "core/util/fields.h"
+#include "core/util/status.h"
+
+namespace noctua {
+
+// OpenCV's SURF hessianThreshold default is 100 on 0-255 images; det(H) scales with the square
+// of the intensity scale, so on [0, 1] images the same threshold is 100 / 255^2.
+inline constexpr double kSurfDefaultHessianThreshold = 100.0 / (255.0 * 255.0);
+
+struct SurfOptions {
+  double hessian_threshold = kSurfDefaultHessianThreshold;  // on det(H) of [0, 1] grey images
+  int octaves = 4;                                          // sampling step 1, 2, 4, 8
+  int octave_layers = 3;  // layers searched per octave (2 more border layers are computed)
+  bool upright = false;   // U-SURF: no orientation, descriptor in image axes
+  int max_keypoints = 0;  // > 0: keep only the strongest responses
+
+  Status Validate() const {
+    if (!std::isfinite(hessian_threshold) || hessian_threshold < 0) {
+      return InvalidArgumentError("surf.hessian_threshold: must be finite and >= 0");
+    }
+    if (octaves < 1 || octaves > 8) return InvalidArgumentError("surf.octaves: must be in [1, 8]");
+    if (octave_layers < 1 || octave_layers > 8) {
+      return InvalidArgumentError("surf.octave_layers: must be in [1, 8]");
+    }
+    if (max_keypoints < 0) return InvalidArgumentError("surf.max_keypoints: must be >= 0");
+    return Status::Ok();
+  }
+  void VisitFields(FieldVisitor& v) {
+    v.Field("hessian_threshold", hessian_threshold,
+            "det(H) threshold on [0, 1] grey images (OpenCV's 100 on 0-255 is 100 / 255^2)");
+    v.Field("octaves", octaves, "octaves of box filters (sampling step doubles each)");
+    v.Field("octave_layers", octave_layers, "searched layers per octave");
+    v.Field("upright", upright, "U-SURF: skip orientation assignment");
+    v.Field("max_keypoints", max_keypoints, "keep the strongest N keypoints (0: all)");
+  }
+};
+
+// OpenCV SIFT (cv::SIFT::create) parameters; defaults are OpenCV's.
+struct SiftOptions {
+  int max_features = 0;  // 0: all
+  int octave_layers = 3;
+  double contrast_threshold = 0.04;
+  double edge_threshold = 10.0;
+  double sigma = 1.6;
+
+  Status Validate() const {
+    if (max_features < 0) return InvalidArgumentError("sift.max_features: must be >= 0");
+    if (octave_layers < 1) return InvalidArgumentError("sift.octave_layers: must be >= 1");
+    if (!(contrast_threshold >= 0) || !(edge_threshold > 0) || !(sigma > 0)) {
+      return InvalidArgumentError(
+          "sift: contrast_threshold must be >= 0, edge_threshold and sigma > 0");
+    }
+    return Status::Ok();
+  }
+  void VisitFields(FieldVisitor& v) {
+    v.Field("max_features", max_features, "keep the best N features (0: all)");
+    v.Field("octave_layers", octave_layers, "layers per octave");
+    v.Field("contrast_threshold", contrast_threshold, "DoG contrast threshold");
+    v.Field("edge_threshold", edge_threshold, "edge-response rejection threshold");
+    v.Field("sigma", sigma, "Gaussian sigma of the first octave");
+  }
+};
+
+// OpenCV ORB (cv::ORB::create) parameters. max_features is raised from OpenCV's 500 to 2000 so
+// that a 512 x 384 pair keeps enough matches after the ratio test.
+struct OrbOptions {
+  int max_features = 2000;
+  double scale_factor = 1.2;
+  int levels = 8;
+  int edge_threshold = 31;
+  int fast_threshold = 20;
+
+  Status Validate() const {
+    if (max_features < 1) return InvalidArgumentError("orb.max_features: must be >= 1");
+    if (!(scale_factor > 1.0)) return InvalidArgumentError("orb.scale_factor: must be > 1");
+    if (levels < 1) return InvalidArgumentError("orb.levels: must be >= 1");
+    if (edge_threshold < 1) return InvalidArgumentError("orb.edge_threshold: must be >= 1");
+    if (fast_threshold < 1) return InvalidArgumentError("orb.fast_threshold: must be >= 1");
+    return Status::Ok();
+  }
+  void VisitFields(FieldVisitor& v) {
+    v.Field("max_features", max_features, "features kept");
+    v.Field("scale_factor", scale_factor, "pyramid decimation ratio");
+    v.Field("levels", levels, "pyramid levels");
+    v.Field("edge_threshold", edge_threshold, "border without features (pixels)");
+    v.Field("fast_threshold", fast_threshold, "FAST corner threshold (0-255 intensities)");
+  }
+};
+
+// cv::StereoSGBM at the public code's parameters (method.md section 1), used by the classical
+// pipeline when the caller does not pass disparities of its own.
+struct ClassicalSgbmOptions {
+  int min_disparity = 0;
+  int num_disparities = 48;  // a multiple of 16
+  int block_size = 5;
+  int pre_filter_cap = 30;
+  int uniqueness_ratio = 20;
+  int p1 = 200;
+  int p2 = 800;
+  int speckle_window_size = 200;
+  int speckle_range = 1;
+  int disp12_max_diff = -1;
+  double min_value = 1e-4;  // disparities below this are clamped to it (then rejected by depth)
+
+  Status Validate() const {
+    if (num_disparities < 16 || num_disparities % 16 != 0) {
+      return InvalidArgumentError("sgbm.num_disparities: must be a positive multiple of 16");
+    }
+    if (block_size < 1 || block_size % 2 == 0) {
+      return InvalidArgumentError("sgbm.block_size: must be odd and >= 1");
+    }
+    if (p1 < 0 || p2 <= p1) return InvalidArgumentError("sgbm: need 0 <= p1 < p2");
+    if (!(min_value > 0)) return InvalidArgumentError("sgbm.min_value: must be > 0");
+    return Status::Ok();
+  }
+  void VisitFields(FieldVisitor& v) {
+    v.Field("min_disparity", min_disparity, "smallest disparity searched");
+    v.Field("num_disparities", num_disparities, "disparity range (multiple of 16)");
+    v.Field("block_size", block_size, "matched block size (odd)");
+    v.Field("pre_filter_cap", pre_filter_cap, "prefilter clipping");
+    v.Field("uniqueness_ratio", uniqueness_ratio, "margin (%) of the best cost over the second");
+    v.Field("p1", p1, "penalty for disparity changes of 1");
+    v.Field("p2", p2, "penalty for larger disparity changes");
+    v.Field("speckle_window_size", speckle_window_size, "speckle filter region size");
+    v.Field("speckle_range", speckle_range, "speckle filter disparity variation");
+    v.Field("disp12_max_diff", disp12_max_diff, "left-right check tolerance (-1: off)");
+    v.Field("min_value", min_value, "disparities below are clamped to this");
+  }
+};
+
+// The classical localization pipeline (SURF, SIFT and ORB rows of Table 1).
+struct ClassicalOptions {
+  SurfOptions surf;
+  SiftOptions sift;
+  OrbOptions orb;
+  ClassicalSgbmOptions sgbm;
+  double ratio = 0.7;                // nearest neighbour accepted when < ratio x the second
+  bool surf_laplacian_check = true;  // SURF: only match keypoints whose trace signs agree
+
+  Status Validate() const {
+    NOCTUA_RETURN_IF_ERROR(surf.Validate());
+    NOCTUA_RETURN_IF_ERROR(sift.Validate());
+    NOCTUA_RETURN_IF_ERROR(orb.Validate());
+    NOCTUA_RETURN_IF_ERROR(sgbm.Validate());
+    if (!(ratio > 0 && ratio <= 1)) return InvalidArgumentError("ratio: must be in (0, 1]");
+    return Status::Ok();
+  }
+  void VisitFields(FieldVisitor& v) {
+    v.Nested("surf", surf, "SURF detector and descriptor");
+    v.Nested("sift", sift, "OpenCV SIFT");
+    v.Nested("orb", orb, "OpenCV ORB");
+    v.Nested("sgbm", sgbm, "stereo disparity of the classical rows");
+    v.Field("ratio", ratio, "ratio test: best < ratio x second best");
+    v.Field("surf_laplacian_check", surf_laplacian_check,
+            "SURF: match only keypoints with the same sign of the Hessian trace");
+  }
+};
+
+// Dense, differentiable SURF responses for the TransNet + SURF loss (docs/surf.md).
+struct DenseSurfOptions {
+  // Box-filter sizes of the detector map (octave 1 of Bay et al.; sampling step 1).
+  std::vector<int> detector_sizes = {9, 15, 21, 27};
+  // Scale s of the dense upright descriptor: samples every s pixels, Haar side 2 s, window 20 s.
+  // Even, so that every sample falls on a pixel centre.
+  int descriptor_scale = 2;
+  // L2 normalisation of each pixel's descriptor, v / sqrt(|v|^2 + eps^2): eps keeps flat
+  // regions near zero instead of amplifying noise, and the gradient bounded.
+  bool normalize_descriptor = true;
+  double normalize_eps = 0.05;
+  // Weights of the two L1 terms. The detector map is scaled by detector_gain first: det(H) of
+  // [0, 1] images is ~1e-3, the gain brings it to the descriptor term's order of magnitude.
+  double detector_weight = 1.0;
+  double descriptor_weight = 1.0;
+  double detector_gain = 100.0;
+
+  Status Validate() const {
+    if (detector_sizes.empty()) return InvalidArgumentError("dense_surf.detector_sizes: empty");
+    for (int size : detector_sizes) {
+      if (size < 9 || (size - 9) % 6 != 0) {
+        return InvalidArgumentError(
+            "dense_surf.detector_sizes: each must be 9 + 6 k (9, 15, 21, 27, ...)");
+      }
+    }
+    if (descriptor_scale < 2 || descriptor_scale % 2 != 0 || descriptor_scale > 16) {
+      return InvalidArgumentError("dense_surf.descriptor_scale: must be even, in [2, 16]");
+    }
+    if (!(normalize_eps > 0) || !std::isfinite(normalize_eps)) {
+      return InvalidArgumentError("dense_surf.normalize_eps: must be finite and > 0");
+    }
+    if (!(detector_weight >= 0) || !(descriptor_weight >= 0) || !(detector_gain > 0)) {
+      return InvalidArgumentError("dense_surf: weights must be >= 0 and detector_gain > 0");
+    }
+    return Status::Ok();
+  }
+  void VisitFields(FieldVisitor& v) {
+    v.Field("detector_sizes", detector_sizes, "box-filter sizes of the det(H) maps");
+    v.Field("descriptor_scale", descriptor_scale, "scale s of the dense descriptor (even)");
+    v.Field("normalize_descriptor", normalize_descriptor, "L2-normalise each descriptor");
+    v.Field("normalize_eps", normalize_eps, "eps of v / sqrt(|v|^2 + eps^2)");
+    v.Field("detector_weight", detector_weight, "weight of the detector-map L1 term");
+    v.Field("descriptor_weight", descriptor_weight, "weight of the descriptor-map L1 term");
+    v.Field("detector_gain", detector_gain, "det(H) maps are multiplied by this");
+  }
+};
+
+// The "features" config section.
+struct FeatureOptions {
+  ClassicalOptions classical;
+  DenseSurfOptions dense_surf;
+
+  Status Validate() const {
+    NOCTUA_RETURN_IF_ERROR(classical.Validate().WithContext("features.classical"));
+    NOCTUA_RETURN_IF_ERROR(dense_surf.Validate().WithContext("features"));
+    return Status::Ok();
+  }
+  void VisitFields(FieldVisitor& v) {
+    v.Nested("classical", classical, "SURF, SIFT and ORB localization rows");
+    v.Nested("dense_surf", dense_surf, "dense SURF responses of the TransNet + SURF loss");
+  }
+};
+
+}  // namespace noctua
+
+#endif  // NOCTUA_CORE_FEATURES_FEATURE_OPTIONS_H_

@@ -1,0 +1,166 @@
+#include "core/localize/learned_localizer.h"
+
+#include <chrono>
+#include <cstring>
+#include <mutex>
+
+#include <ATen/ATen.h>
+#include <fmt/format.h>
+
+#include "core/config/config.h"
+#include "core/data/disparity.h"
+#include "core/data/sha256.h"
+#include "core/models/method_registry.h"
+#include "core/train/model_bundle.h"
+#include "core/train/pair_inference.h"
+#include "core/util/files.h"
+
+namespace noctua {
+namespace {
+
+double MsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// (1, 3, H, W) float RGB in [0, 1]; grey images are repeated to three channels.
+at::Tensor ImageTensor(const Image& image) {
+  const Image rgb = image.channels() == 3 ? image : ToRgb(image);
+  at::Tensor t = at::empty({rgb.height(), rgb.width(), 3}, at::kByte);
+  std::memcpy(t.data_ptr(), rgb.data(), rgb.size_bytes());
+  return t.permute({2, 0, 1}).unsqueeze(0).to(at::kFloat).div_(255.0).contiguous();
+}
+
+bool SameCalibration(const StereoCalibration& a, const StereoCalibration& b) {
+  return a.fu == b.fu && a.fv == b.fv && a.cu == b.cu && a.cv == b.cv && a.baseline == b.baseline;
+}
+
+class LearnedFrame final : public PreparedFrame {
+ public:
+  LearnedFrame(const Localizer* owner, FrameRole role, int w, int h)
+      : owner_(owner), role_(role), width_(w), height_(h) {}
+  FrameRole role() const override { return role_; }
+  int width() const override { return width_; }
+  int height() const override { return height_; }
+  size_t memory_bytes() const override {
+    return static_cast<size_t>(image.numel()) * 4 + static_cast<size_t>(disparity.numel()) * 4;
+  }
+  const Localizer* owner() const { return owner_; }
+  StageTimings& mutable_timings() { return timings_; }
+
+  at::Tensor image;      // (1, 3, H, W)
+  at::Tensor disparity;  // (1, H, W)
+  StereoCalibration calibration;
+
+ private:
+  const Localizer* owner_;
+  FrameRole role_;
+  int width_, height_;
+};
+
+class LearnedLocalizerImpl final : public Localizer {
+ public:
+  LearnedLocalizerImpl(ModelBundle bundle, const NoctuaConfig& config, std::string version)
+      : bundle_(std::move(bundle)), config_(config), version_(std::move(version)) {}
+
+  std::string_view method() const override { return MethodName(bundle_.method); }
+  const std::string& model_version() const override { return version_; }
+  int size_multiple() const override { return 16; }
+
+  StatusOr<std::shared_ptr<const PreparedFrame>> Prepare(const StereoFrame& frame,
+                                                         FrameRole role) const override {
+    const char* field = role == FrameRole::kSource ? "source" : "target";
+    NOCTUA_RETURN_IF_ERROR(ValidateStereoFrame(frame, size_multiple(), field));
+    auto out = std::make_shared<LearnedFrame>(this, role, frame.left.width(), frame.left.height());
+    auto t0 = std::chrono::steady_clock::now();
+    NOCTUA_ASSIGN_OR_RETURN(FloatImage d,
+                            ComputeDisparity(frame.left, frame.right, config_.data.sgbm));
+    out->disparity = at::empty({1, d.height(), d.width()}, at::kFloat);
+    std::memcpy(out->disparity.data_ptr(), d.data(), d.size() * sizeof(float));
+    out->mutable_timings().disparity_ms = MsSince(t0);
+    out->image = ImageTensor(frame.left);
+    out->calibration = frame.calibration;
+    return std::shared_ptr<const PreparedFrame>(std::move(out));
+  }
+
+  StatusOr<LocalizationResult> Match(const PreparedFrame& source, const PreparedFrame& target,
+                                     const RansacOptions& ransac) const override {
+    const auto* s = dynamic_cast<const LearnedFrame*>(&source);
+    const auto* t = dynamic_cast<const LearnedFrame*>(&target);
+    if (!s || !t || s->owner() != this || t->owner() != this) {
+      return InvalidArgumentError(
+          fmt::format("{}: frames were prepared by another localizer", method()));
+    }
+    if (s->role() != FrameRole::kSource || t->role() != FrameRole::kTarget) {
+      return InvalidArgumentError("frames passed with the wrong roles (source, target)");
+    }
+    if (s->width() != t->width() || s->height() != t->height()) {
+      return InvalidArgumentError(fmt::format("source is {} x {} but target is {} x {}",
+                                              s->width(), s->height(), t->width(), t->height()));
+    }
+    if (!SameCalibration(s->calibration, t->calibration)) {
+      return InvalidArgumentError("source and target calibrations differ (one camera expected)");
+    }
+    LocalizationResult result;
+    result.method = std::string(method());
+    result.model_version = version_;
+    result.timings += s->timings();
+    result.timings += t->timings();
+    PairInferenceInputs in;
+    in.source_left = s->image;
+    in.target_left = t->image;
+    in.source_disparity = s->disparity;
+    in.target_disparity = t->disparity;
+    in.calibration = s->calibration;
+    auto t0 = std::chrono::steady_clock::now();
+    std::vector<PairInference> r;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      NOCTUA_ASSIGN_OR_RETURN(r, InferPairs(bundle_, in, config_, ransac));
+    }
+    // Networks, matching and RANSAC run fused in InferPairs; report them as networks.
+    result.timings.networks_ms = MsSince(t0);
+    PairInference& p = r.at(0);
+    result.outcome = p.outcome;
+    result.T_target_source = p.T_target_source;
+    result.inliers = p.inliers;
+    result.candidates = p.candidates;
+    result.source_points = std::move(p.source_points);
+    result.target_points = std::move(p.target_points);
+    result.inlier_mask = std::move(p.inlier_mask);
+    return result;
+  }
+
+ private:
+  mutable std::mutex mu_;            // serialises network runs on the bundle
+  mutable ModelBundle bundle_;
+  NoctuaConfig config_;
+  std::string version_;
+};
+
+}  // namespace
+
+StatusOr<std::unique_ptr<Localizer>> CreateLearnedLocalizer(const LocalizerSpec& spec,
+                                                            const NoctuaConfig& config) {
+  NOCTUA_ASSIGN_OR_RETURN(Method method, ParseMethod(spec.method));
+  NOCTUA_ASSIGN_OR_RETURN(std::string bytes, ReadFileToString(spec.checkpoint));
+  NOCTUA_ASSIGN_OR_RETURN(Checkpoint ck, ParseCheckpoint(bytes, spec.checkpoint));
+  if (ck.meta.method != MethodName(method)) {
+    return InvalidArgumentError(fmt::format("--checkpoint {}: a {} checkpoint, not {}",
+                                            spec.checkpoint, ck.meta.method, spec.method));
+  }
+  at::Device device = at::kCPU;
+  try {
+    device = at::Device(spec.device);
+  } catch (const std::exception&) {
+    return InvalidArgumentError(fmt::format("--device {}: not a device", spec.device));
+  }
+  NOCTUA_ASSIGN_OR_RETURN(ModelBundle bundle,
+                          CreateModelBundle(method, config, device, /*for_training=*/false, 0));
+  NOCTUA_RETURN_IF_ERROR(LoadBundle(ck, &bundle).WithContext(spec.checkpoint));
+  const std::string version =
+      fmt::format("{}@{}", MethodName(method), Sha256Hex(bytes).substr(0, 12));
+  return std::unique_ptr<Localizer>(
+      std::make_unique<LearnedLocalizerImpl>(std::move(bundle), config, version));
+}
+
+}  // namespace noctua

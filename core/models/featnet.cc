@@ -1,0 +1,94 @@
+#include "core/models/featnet.h"
+
+#include <string>
+
+#include <ATen/ATen.h>
+
+#include "core/models/feature_ops.h"
+
+namespace noctua {
+
+UpBlockImpl::UpBlockImpl(int64_t in_channels, int64_t out_channels, int num_convs) {
+  int64_t in = in_channels;
+  for (int i = 0; i < num_convs; ++i) {
+    const std::string s = std::to_string(i);
+    convs_.push_back(register_module(
+        "conv" + s,
+        torch::nn::Conv2d(torch::nn::Conv2dOptions(in, out_channels, 3).padding(1).bias(false))));
+    norms_.push_back(register_module("bn" + s, torch::nn::BatchNorm2d(out_channels)));
+    in = out_channels;
+  }
+}
+
+at::Tensor UpBlockImpl::forward(const at::Tensor& below, const at::Tensor& skip) {
+  at::Tensor up = at::upsample_bilinear2d(below, {skip.size(2), skip.size(3)},
+                                          /*align_corners=*/false);
+  at::Tensor h = at::cat({skip, up}, 1);
+  for (size_t i = 0; i < convs_.size(); ++i) h = at::relu(norms_[i]->forward(convs_[i]->forward(h)));
+  return h;
+}
+
+FeatNetDecoderImpl::FeatNetDecoderImpl() {
+  up1_ = register_module("up1", UpBlock(512 + 512, 512, 3));
+  up2_ = register_module("up2", UpBlock(512 + 256, 256, 3));
+  up3_ = register_module("up3", UpBlock(256 + 128, 128, 2));
+  up4_ = register_module("up4", UpBlock(128 + 64, 64, 2));
+  out_ = register_module("out", torch::nn::Conv2d(torch::nn::Conv2dOptions(64, 1, 1)));
+}
+
+at::Tensor FeatNetDecoderImpl::forward(const Vgg16Taps& e) {
+  at::Tensor h = up1_->forward(e.relu5_3, e.relu4_3);
+  h = up2_->forward(h, e.relu3_3);
+  h = up3_->forward(h, e.relu2_2);
+  h = up4_->forward(h, e.relu1_2);
+  return out_->forward(h);
+}
+
+FeatNetImpl::FeatNetImpl(ScoreActivation score) : score_(score) {
+  // Registered as "encoder" holding "features", so names read "encoder.features.0.weight".
+  auto holder = register_module("encoder", std::make_shared<torch::nn::Module>("Encoder"));
+  encoder_ = holder->register_module("features", Vgg16Features(5));
+  detector_ = register_module("detector", FeatNetDecoder());
+  score_decoder_ = register_module("score", FeatNetDecoder());
+}
+
+at::Tensor DenseDescriptors(const Vgg16Taps& e, int64_t height, int64_t width) {
+  auto resize = [&](const at::Tensor& t) {
+    if (t.size(2) == height && t.size(3) == width) return t;
+    return at::upsample_bilinear2d(t, {height, width}, /*align_corners=*/false);
+  };
+  return at::cat({resize(e.relu1_2), resize(e.relu2_2), resize(e.relu3_3), resize(e.relu4_3)}, 1);
+}
+
+FeatNetOutput FeatNetImpl::forward(const at::Tensor& x) {
+  const int64_t B = x.size(0), H = x.size(2), W = x.size(3);
+  Vgg16Taps e = encoder_->forward(x);
+  FeatNetOutput out;
+  out.detector = detector_->forward(e);
+  at::Tensor s = score_decoder_->forward(e);
+  if (score_ == ScoreActivation::kSigmoid) {
+    out.scores = at::sigmoid(s);
+  } else {
+    at::Tensor p = at::softmax(s.reshape({B, H * W}), 1);
+    out.scores = (p / std::get<0>(p.max(1, /*keepdim=*/true))).reshape({B, 1, H, W});
+  }
+  out.descriptors = DenseDescriptors(e, H, W);
+  out.keypoints = CellSoftmaxKeypoints(out.detector, kCellSize);
+  out.keypoint_descriptors =
+      NormaliseDescriptors(SampleBilinear(out.descriptors, out.keypoints), -1);
+  out.keypoint_scores = SampleBilinear(out.scores, out.keypoints).squeeze(-1);
+  return out;
+}
+
+StatusOr<FeatNet> MakeFeatNet(const ResolvedVgg16Weights& weights, ScoreActivation score,
+                              uint64_t seed) {
+  FeatNet net(score);
+  if (weights.info.from_file) {
+    NOCTUA_RETURN_IF_ERROR(CopyVgg16Weights(weights.tensors, &net->encoder()));
+  } else {
+    InitVgg16Standard(&net->encoder(), seed);
+  }
+  return net;
+}
+
+}  // namespace noctua

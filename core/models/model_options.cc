@@ -1,0 +1,108 @@
+#include "core/models/model_options.h"
+
+#include <fmt/format.h>
+
+namespace noctua {
+namespace {
+
+template <typename E, size_t N>
+StatusOr<E> ParseEnum(std::string_view what, std::string_view s,
+                      const std::pair<std::string_view, E> (&table)[N]) {
+  std::string names;
+  for (const auto& [name, value] : table) {
+    if (s == name) return value;
+    names += (names.empty() ? "" : ", ") + std::string(name);
+  }
+  return InvalidArgumentError(fmt::format("unknown {} '{}' (expected one of: {})", what, s, names));
+}
+
+template <typename E, size_t N>
+std::string_view EnumName(E e, const std::pair<std::string_view, E> (&table)[N]) {
+  for (const auto& [name, value] : table) {
+    if (value == e) return name;
+  }
+  return "?";
+}
+
+constexpr std::pair<std::string_view, TransNetOutput> kTransNetOutputs[] = {
+    {"sigmoid", TransNetOutput::kSigmoid}, {"clamp", TransNetOutput::kClamp}};
+constexpr std::pair<std::string_view, ScoreActivation> kScores[] = {
+    {"sigmoid", ScoreActivation::kSigmoid}, {"image-softmax", ScoreActivation::kImageSoftmax}};
+constexpr std::pair<std::string_view, LossReduction> kReductions[] = {
+    {"mean", LossReduction::kMean}, {"sum", LossReduction::kSum}};
+constexpr std::pair<std::string_view, OutlierCheck> kOutlierChecks[] = {
+    {"planar", OutlierCheck::kPlanar}, {"3d", OutlierCheck::k3d}, {"2d", OutlierCheck::k2d}};
+
+}  // namespace
+
+StatusOr<TransNetOutput> ParseTransNetOutput(std::string_view s) {
+  return ParseEnum("TransNet output", s, kTransNetOutputs);
+}
+StatusOr<ScoreActivation> ParseScoreActivation(std::string_view s) {
+  return ParseEnum("score activation", s, kScores);
+}
+StatusOr<LossReduction> ParseLossReduction(std::string_view s) {
+  return ParseEnum("loss reduction", s, kReductions);
+}
+StatusOr<OutlierCheck> ParseOutlierCheck(std::string_view s) {
+  return ParseEnum("outlier check", s, kOutlierChecks);
+}
+std::string_view TransNetOutputName(TransNetOutput v) { return EnumName(v, kTransNetOutputs); }
+std::string_view ScoreActivationName(ScoreActivation v) { return EnumName(v, kScores); }
+std::string_view LossReductionName(LossReduction v) { return EnumName(v, kReductions); }
+std::string_view OutlierCheckName(OutlierCheck v) { return EnumName(v, kOutlierChecks); }
+
+void Vgg16Options::VisitFields(FieldVisitor& v) {
+  v.Field("weights", weights,
+          "VGG16 ImageNet weights from tools/convert_vgg16.py; empty: random fallback");
+  v.Field("fallback_seed", fallback_seed, "seed of the random loss network without weights");
+}
+
+Status ModelOptions::Validate() const {
+  NOCTUA_RETURN_IF_ERROR(
+      ParseTransNetOutput(transnet_output).status().WithContext("models.transnet_output"));
+  NOCTUA_RETURN_IF_ERROR(
+      ParseScoreActivation(featnet_score).status().WithContext("models.featnet_score"));
+  NOCTUA_RETURN_IF_ERROR(
+      ParseLossReduction(loss_reduction).status().WithContext("models.loss_reduction"));
+  NOCTUA_RETURN_IF_ERROR(
+      ParseOutlierCheck(outlier_check).status().WithContext("models.outlier_check"));
+  if (style_power != 1 && style_power != 2) {
+    return InvalidArgumentError(
+        fmt::format("models.style_power: must be 1 or 2 (got {})", style_power));
+  }
+  if (matcher_chunk_pixels < 0) {
+    return InvalidArgumentError("models.matcher_chunk_pixels: must be >= 0");
+  }
+  return Status::Ok();
+}
+
+void ModelOptions::VisitFields(FieldVisitor& v) {
+  v.Field("transnet_output", transnet_output,
+          "TransNet's last layer into [0, 1]: sigmoid (squash) or clamp");
+  v.Field("featnet_score", featnet_score, "FeatNet scores: sigmoid or image-softmax");
+  v.Field("style_power", style_power,
+          "style loss: power of the Frobenius norm per layer (1: paper, 2: Johnson et al.)");
+  v.Field("loss_reduction", loss_reduction,
+          "keypoint and pose losses: mean (public code) or sum (paper's equations)");
+  v.Field("outlier_check", outlier_check,
+          "ground-truth outlier rejection: planar (vehicle x-y, m), 3d (m) or 2d (px)");
+  v.Field("matcher_chunk_pixels", matcher_chunk_pixels,
+          "target pixels per chunk of the dense soft matcher (0: one full matrix)");
+  v.Nested("vgg", vgg, "VGG16 weights for the loss network and the FeatNet encoder");
+}
+
+TransNetOutput ModelOptions::TransNetOutputMode() const {
+  return ParseTransNetOutput(transnet_output).value_or(TransNetOutput::kSigmoid);
+}
+ScoreActivation ModelOptions::FeatNetScore() const {
+  return ParseScoreActivation(featnet_score).value_or(ScoreActivation::kSigmoid);
+}
+LossReduction ModelOptions::Reduction() const {
+  return ParseLossReduction(loss_reduction).value_or(LossReduction::kMean);
+}
+OutlierCheck ModelOptions::Outliers() const {
+  return ParseOutlierCheck(outlier_check).value_or(OutlierCheck::kPlanar);
+}
+
+}  // namespace noctua

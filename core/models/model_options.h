@@ -1,0 +1,88 @@
+// The "models" config section: the choices method.md leaves open for the networks, blocks and
+// losses of core/models (docs/models.md records each one and why). Torch-free, so the config
+// tree and command-line tools can include it.
+//
+// Loss weights, learning rate, matcher temperature and the ground-truth outlier tolerance live
+// in the "train" section (core/train/train_options.h); this section holds architecture and
+// loss-form choices only.
+// Thread-safety: value types.
+#ifndef NOCTUA_CORE_MODELS_MODEL_OPTIONS_H_
+#define NOCTUA_CORE_MODELS_MODEL_OPTIONS_H_
+
+#include <cstdint>
+#include <string>
+
+#include "core/util/fields.h"
+#include "core/util/status.h"
+
+namespace noctua {
+
+// How TransNet's last layer (no activation, method.md section 2) is brought into [0, 1].
+enum class TransNetOutput {
+  kSigmoid,  // squash: out = sigmoid(conv); gradients everywhere (default)
+  kClamp,    // clamp to [0, 1]; zero gradient outside the range
+};
+
+// How FeatNet's score decoder output becomes a score in [0, 1] (method.md section 4).
+enum class ScoreActivation {
+  kSigmoid,       // public code (default)
+  kImageSoftmax,  // softmax over all H W pixels divided by its maximum (the paper's wording)
+};
+
+// How the keypoint and pose losses reduce over points and matrix entries.
+enum class LossReduction {
+  kMean,  // public code: mean squared error over the entries (default)
+  kSum,   // the paper's equations: sums of squared norms
+};
+
+// Ground-truth outlier rejection for training (method.md section 5).
+enum class OutlierCheck {
+  kPlanar,  // x-y error in the vehicle frame (public default, tolerance 3.0 m)
+  k3d,      // 3D Euclidean error in the target camera frame (public 4.0 m)
+  k2d,      // reprojection error in the target image (public 50 px)
+};
+
+StatusOr<TransNetOutput> ParseTransNetOutput(std::string_view s);
+StatusOr<ScoreActivation> ParseScoreActivation(std::string_view s);
+StatusOr<LossReduction> ParseLossReduction(std::string_view s);
+StatusOr<OutlierCheck> ParseOutlierCheck(std::string_view s);
+std::string_view TransNetOutputName(TransNetOutput v);
+std::string_view ScoreActivationName(ScoreActivation v);
+std::string_view LossReductionName(LossReduction v);
+std::string_view OutlierCheckName(OutlierCheck v);
+
+struct Vgg16Options {
+  // A file written by tools/convert_vgg16.py. Empty: the fallback of method.md section 3
+  // (random loss network from `fallback_seed`, standard FeatNet encoder initialisation).
+  std::string weights;
+  int64_t fallback_seed = 16;  // recorded in every results table that uses the fallback
+  void VisitFields(FieldVisitor& v);
+};
+
+struct ModelOptions {
+  std::string transnet_output = "sigmoid";  // TransNetOutput
+  std::string featnet_score = "sigmoid";    // ScoreActivation
+  // Style loss: sum over layers of ||(G_hat - G_s) / (H W C)||_F ^ style_power. 1 is the
+  // paper's eq. style_loss as written; 2 is Johnson et al.'s squared Frobenius norm.
+  int style_power = 1;
+  std::string loss_reduction = "mean";  // LossReduction
+  std::string outlier_check = "planar";  // OutlierCheck; the tolerance is train.outlier_tolerance
+  // Target pixels per chunk of the dense soft matcher (bounds its memory, forward and
+  // backward, to about 3 * B * N * chunk floats); 0 materialises the whole N x H W matrix.
+  int64_t matcher_chunk_pixels = 8192;
+  Vgg16Options vgg;
+
+  // INVALID_ARGUMENT naming the field ("models.style_power: ...").
+  Status Validate() const;
+  void VisitFields(FieldVisitor& v);
+
+  // The enums, parsed (call after Validate() succeeded; invalid strings give the default).
+  TransNetOutput TransNetOutputMode() const;
+  ScoreActivation FeatNetScore() const;
+  LossReduction Reduction() const;
+  OutlierCheck Outliers() const;
+};
+
+}  // namespace noctua
+
+#endif  // NOCTUA_CORE_MODELS_MODEL_OPTIONS_H_

@@ -1,0 +1,74 @@
+// From two FeatNet outputs to matches, 3D points, poses and the feature losses: the part of
+// a training step and of localization that follows the networks (method.md sections 5, 6).
+//
+//   MatchPair            soft matches of the source keypoints in the dense target, 3D points
+//                        of both ends from their own disparity, weights (0 where invalid)
+//   ComputeFeatureLosses ground-truth inliers, weighted SVD pose of the usable pairs, keypoint
+//                        and pose losses (training)
+//   RansacPoses          RANSAC on the weighted 3D matches, per pair (inference)
+// Thread-safety: pure functions.
+#ifndef NOCTUA_CORE_MODELS_PAIR_PIPELINE_H_
+#define NOCTUA_CORE_MODELS_PAIR_PIPELINE_H_
+
+#include <vector>
+
+#include <ATen/core/Tensor.h>
+
+#include "core/geometry/ransac.h"
+#include "core/geometry/se3.h"
+#include "core/geometry/stereo_camera.h"
+#include "core/geometry/svd_pose_torch.h"
+#include "core/models/featnet.h"
+#include "core/models/model_options.h"
+#include "core/models/pose_losses.h"
+#include "core/models/soft_matcher.h"
+#include "core/models/stereo_points.h"
+#include "core/util/status.h"
+
+namespace noctua {
+
+struct PairMatches {
+  at::Tensor source_keypoints;  // (B, N, 2)
+  SoftMatches matches;          // target points, descriptors, scores, zncc, raw weights
+  StereoPoints source;          // 3D source points (B, N, 3) and validity
+  StereoPoints target;          // 3D points at the matched target pixels
+  at::Tensor valid;             // (B, N) both ends valid
+  at::Tensor weights;           // (B, N) matches.weights, 0 where not valid
+};
+
+// source, target: FeatNet outputs of the source (day) and target (night or transformed) left
+// images; disparities (B, H, W) or (B, 1, H, W) of each pair; `camera` at the network's image
+// size (StereoCalibration::Scaled).
+StatusOr<PairMatches> MatchPair(const FeatNetOutput& source, const FeatNetOutput& target,
+                                const at::Tensor& source_disparity,
+                                const at::Tensor& target_disparity, const StereoCamera& camera,
+                                const MatcherOptions& matcher);
+
+struct FeatureLossOptions {
+  GroundTruthInlierOptions inliers;
+  LossReduction reduction = LossReduction::kMean;
+  double rotation_weight = 10.0;  // lambda of the pose loss (train.weights.rotation)
+  bool pose = true;               // false: keypoint loss only (the public warm-up epochs)
+};
+
+struct FeatureLosses {
+  at::Tensor keypoint;     // scalar: mean over usable pairs (0 when none is usable)
+  at::Tensor pose;         // scalar, likewise; 0 when options.pose is false
+  GroundTruthInliers inliers;
+  BatchedPose estimate;    // (B); the identity where not usable or options.pose is false
+  int64_t num_usable = 0;  // pairs that count; 0: skip the step
+};
+
+// T_ts (B, 4, 4): ground-truth target-from-source transforms; T_sv the camera mounting.
+StatusOr<FeatureLosses> ComputeFeatureLosses(const PairMatches& matches, const at::Tensor& T_ts,
+                                             const SE3& T_sv, const StereoCalibration& calibration,
+                                             const FeatureLossOptions& options);
+
+// RANSAC (core/geometry/ransac.h) per pair on the matched 3D points with the match weights,
+// in double precision on the CPU. Result i: T ~ T_ts of pair i, with its inlier mask.
+StatusOr<std::vector<RansacResult>> RansacPoses(const PairMatches& matches,
+                                                const RansacOptions& options);
+
+}  // namespace noctua
+
+#endif  // NOCTUA_CORE_MODELS_PAIR_PIPELINE_H_

@@ -1,0 +1,82 @@
+// Pose from weighted matches, ground-truth outlier rejection for training, and the keypoint
+// and pose losses (method.md sections 5 and 6; paper eqs. keypoint_loss, pose_loss).
+//
+// Ground-truth inliers: the source points are moved into the target frame by the true T_ts,
+// p_gt = T_ts p_s, and a match is an inlier when both its points are valid and
+//   kPlanar: the x-y (vehicle frame) part of R_sv^T (p_gt - p_t) is shorter than the tolerance
+//            (public code: 3.0 m); the public code planarises T_ts first, here the full true
+//            pose is used and only the error is projected onto the ground plane;
+//   k3d:     |p_gt - p_t| < tolerance (public 4.0 m);
+//   k2d:     the reprojections of p_gt and p_t into the target image are closer than the
+//            tolerance in pixels (public 50 px).
+// A pair with fewer than min_inliers inliers is not usable: no pose, no loss.
+//
+// Losses, per pair (LossReduction):
+//   keypoint  kSum:  sum_i ||T_ts p_s^i - p_t^i||^2 over inliers (paper)
+//             kMean: the same divided by 3 x (number of inliers) (public code's MSE)
+//   pose      kSum:  ||r - r_hat||^2 + lambda ||C C_hat^T - 1||_F^2 (paper)
+//             kMean: mean over the 3 translation entries + lambda mean over the 9 rotation
+//                    entries (public code; ||C C_hat^T - 1||_F = ||C_hat^T C - 1||_F)
+// Thread-safety: pure functions.
+#ifndef NOCTUA_CORE_MODELS_POSE_LOSSES_H_
+#define NOCTUA_CORE_MODELS_POSE_LOSSES_H_
+
+#include <ATen/core/Tensor.h>
+
+#include "core/geometry/se3.h"
+#include "core/geometry/stereo_camera.h"
+#include "core/geometry/svd_pose_torch.h"
+#include "core/models/model_options.h"
+#include "core/util/status.h"
+
+namespace noctua {
+
+struct GroundTruthInlierOptions {
+  OutlierCheck check = OutlierCheck::kPlanar;
+  double tolerance = 3.0;  // metres (kPlanar, k3d) or pixels (k2d)
+  int min_inliers = 6;
+};
+
+struct GroundTruthInliers {
+  at::Tensor error;        // (B, N) the error the check thresholds
+  at::Tensor inliers;      // (B, N) bool: valid and error < tolerance
+  at::Tensor num_inliers;  // (B,) int64
+  at::Tensor usable;       // (B,) bool: num_inliers >= min_inliers
+};
+
+// src_points, tgt_points (B, N, 3) matched points in their own camera frames; valid (B, N)
+// bool (both points valid); T_ts (B, 4, 4) ground truth; T_sv the camera mounting;
+// calibration of the target image (used by k2d only).
+StatusOr<GroundTruthInliers> FindGroundTruthInliers(const at::Tensor& src_points,
+                                                    const at::Tensor& tgt_points,
+                                                    const at::Tensor& valid,
+                                                    const at::Tensor& T_ts, const SE3& T_sv,
+                                                    const StereoCalibration& calibration,
+                                                    const GroundTruthInlierOptions& options);
+
+// Weighted SVD pose (core/geometry/svd_pose_torch.h) of the usable pairs only, so that
+// degenerate pairs (all weights zero) never enter the SVD and its backward; the others get
+// the identity. weights (B, N) >= 0 (zero for outliers and invalid points); usable (B,) bool.
+StatusOr<BatchedPose> EstimatePoseUsable(const at::Tensor& src_points,
+                                         const at::Tensor& tgt_points, const at::Tensor& weights,
+                                         const at::Tensor& usable);
+
+// (B,) keypoint loss per pair over `inliers` (B, N); 0 for a pair without inliers.
+StatusOr<at::Tensor> KeypointLossPerPair(const at::Tensor& src_points,
+                                         const at::Tensor& tgt_points, const at::Tensor& T_ts,
+                                         const at::Tensor& inliers, LossReduction reduction);
+
+// (B,) pose loss per pair of the estimate against T_ts (B, 4, 4); rotation_weight = lambda.
+StatusOr<at::Tensor> PoseLossPerPair(const BatchedPose& estimate, const at::Tensor& T_ts,
+                                     double rotation_weight, LossReduction reduction);
+
+// Mean of per_pair (B,) over the usable (B,) bool pairs: a scalar, 0 (still part of the graph)
+// when none is usable.
+at::Tensor MeanOverUsable(const at::Tensor& per_pair, const at::Tensor& usable);
+
+// (B, 4, 4) homogeneous matrices of a BatchedPose.
+at::Tensor PoseMatrices(const BatchedPose& pose);
+
+}  // namespace noctua
+
+#endif  // NOCTUA_CORE_MODELS_POSE_LOSSES_H_

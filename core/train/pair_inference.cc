@@ -1,0 +1,112 @@
+#include "core/train/pair_inference.h"
+
+#include <ATen/ATen.h>
+#include <fmt/format.h>
+#include <opencv2/core.hpp>
+#include <torch/csrc/autograd/grad_mode.h>
+
+#include "core/features/classical_localizer.h"
+#include "core/models/pair_pipeline.h"
+
+namespace noctua {
+namespace {
+
+// (3, H, W) RGB [0, 1] -> 8-bit 3-channel cv::Mat.
+cv::Mat ToMat8(const at::Tensor& chw) {
+  at::Tensor hwc = (chw.detach().to(at::kCPU, at::kFloat).clamp(0, 1) * 255.0)
+                       .round()
+                       .to(at::kByte)
+                       .permute({1, 2, 0})
+                       .contiguous();
+  cv::Mat m(static_cast<int>(hwc.size(0)), static_cast<int>(hwc.size(1)), CV_8UC3);
+  std::memcpy(m.data, hwc.data_ptr(), static_cast<size_t>(hwc.numel()));
+  return m;
+}
+
+cv::Mat ToMatF(const at::Tensor& hw) {
+  at::Tensor c = hw.detach().to(at::kCPU, at::kFloat).contiguous();
+  cv::Mat m(static_cast<int>(c.size(0)), static_cast<int>(c.size(1)), CV_32FC1);
+  std::memcpy(m.data, c.data_ptr(), static_cast<size_t>(c.numel()) * sizeof(float));
+  return m;
+}
+
+// transnet-surf: TransNet output of the target, then the classical SURF pipeline with the
+// disparities given (the right images are not needed when disparity is known).
+StatusOr<std::vector<PairInference>> InferSurf(const PairForward& f, const PairInferenceInputs& in,
+                                               const NoctuaConfig& config,
+                                               const RansacOptions& ransac) {
+  NOCTUA_ASSIGN_OR_RETURN(StereoCamera camera,
+                          StereoCamera::Create(in.calibration, config.camera.min_depth,
+                                               config.camera.max_depth));
+  std::vector<PairInference> out;
+  for (int64_t i = 0; i < in.source_left.size(0); ++i) {
+    ClassicalStereoFrame s, t;
+    s.left = ToMat8(f.source_input[i]);
+    t.left = ToMat8(f.target_input[i]);
+    s.right = s.left;  // unused: disparity is given
+    t.right = t.left;
+    s.disparity = ToMatF(in.source_disparity[i]);
+    t.disparity = ToMatF(in.target_disparity[i]);
+    NOCTUA_ASSIGN_OR_RETURN(ClassicalLocalization r,
+                            LocalizeClassical(s, t, camera, ClassicalMethod::kSurf,
+                                              config.features.classical, ransac));
+    PairInference p;
+    p.outcome = r.outcome;
+    p.T_target_source = r.T_target_source;
+    p.inliers = r.num_inliers;
+    p.candidates = r.num_matches;
+    p.source_points = std::move(r.source_points);
+    p.target_points = std::move(r.target_points);
+    p.inlier_mask = std::move(r.inlier_mask);
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
+}  // namespace
+
+StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
+                                                const PairInferenceInputs& in,
+                                                const NoctuaConfig& config,
+                                                const RansacOptions& ransac) {
+  torch::NoGradGuard no_grad;
+  bundle.SetTraining(false);
+  const at::Device dev = bundle.device;
+  const bool featnet = bundle.info().uses_featnet();
+  NOCTUA_ASSIGN_OR_RETURN(PairForward f, ForwardPair(bundle, in.source_left.to(dev),
+                                                     in.target_left.to(dev), featnet));
+  if (!featnet) return InferSurf(f, in, config, ransac);
+
+  NOCTUA_ASSIGN_OR_RETURN(StereoCamera camera,
+                          StereoCamera::Create(in.calibration, config.camera.min_depth,
+                                               config.camera.max_depth));
+  MatcherOptions matcher;
+  matcher.temperature = config.train.match_temperature;
+  matcher.chunk_pixels = config.models.matcher_chunk_pixels;
+  NOCTUA_ASSIGN_OR_RETURN(PairMatches m,
+                          MatchPair(f.source, f.target, in.source_disparity.to(dev),
+                                    in.target_disparity.to(dev), camera, matcher));
+  NOCTUA_ASSIGN_OR_RETURN(std::vector<RansacResult> rs, RansacPoses(m, ransac));
+  const at::Tensor sk = m.source_keypoints.detach().to(at::kCPU, at::kDouble).contiguous();
+  const at::Tensor tk = m.matches.target_points.detach().to(at::kCPU, at::kDouble).contiguous();
+  auto a = sk.accessor<double, 3>();
+  auto b = tk.accessor<double, 3>();
+  std::vector<PairInference> out;
+  for (size_t i = 0; i < rs.size(); ++i) {
+    PairInference p;
+    p.outcome = rs[i].outcome;
+    if (rs[i].ok()) p.T_target_source = RelativePose(rs[i].T);
+    p.inliers = rs[i].num_inliers;
+    p.candidates = rs[i].num_candidates;
+    p.inlier_mask = std::move(rs[i].inlier_mask);
+    const int64_t idx = static_cast<int64_t>(i);
+    for (int64_t j = 0; j < sk.size(1); ++j) {
+      p.source_points.emplace_back(a[idx][j][0], a[idx][j][1]);
+      p.target_points.emplace_back(b[idx][j][0], b[idx][j][1]);
+    }
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
+}  // namespace noctua

@@ -1,0 +1,65 @@
+// One training stage of one method: which parameters an Adam optimiser moves, the loss terms
+// of the stage (style, content, dense SURF, keypoint, pose: method.md sections 3, 6, 7 and the
+// paper's eq. total_loss), forward + backward on a batch, gradient clipping and the step.
+//
+// The split ForwardBackward / Step lets data-parallel workers all-reduce gradients between
+// the two, and lets a worker accumulate several micro-batches into one update.
+// Thread-safety: not synchronised; one thread drives a StageTrainer.
+#ifndef NOCTUA_CORE_TRAIN_TRAINING_STEP_H_
+#define NOCTUA_CORE_TRAIN_TRAINING_STEP_H_
+
+#include <map>
+#include <memory>
+#include <string>
+
+#include <torch/optim/adam.h>
+
+#include "core/config/config.h"
+#include "core/data/loader.h"
+#include "core/train/model_bundle.h"
+
+namespace noctua {
+
+struct StepLosses {
+  std::map<std::string, double> terms;  // "style", "content", "surf", "keypoint", "pose"
+  double total = 0;
+  int64_t pairs = 0;         // pairs in the batch
+  int64_t usable_pairs = 0;  // pairs with enough ground-truth inliers (feature losses)
+  bool has_gradient = false;  // false: nothing to learn from this batch (no usable pair)
+};
+
+class StageTrainer {
+ public:
+  // `bundle` must outlive the trainer. Freezes what the stage does not train (requires_grad
+  // off) and thaws what it does. INVALID_ARGUMENT for a stage index the method lacks.
+  static StatusOr<std::unique_ptr<StageTrainer>> Create(ModelBundle* bundle, int stage,
+                                                        const NoctuaConfig& config);
+
+  // Losses of `batch` (CPU tensors, moved to the bundle's device here) and their backward
+  // pass, added to the parameters' gradients. `pose_enabled` false: the keypoint-only warm-up.
+  StatusOr<StepLosses> ForwardBackward(const PairBatch& batch, bool pose_enabled);
+  // Scales the accumulated gradients (1 / micro-batches), clips their norm and steps Adam.
+  void Step(double gradient_scale = 1.0);
+  void ZeroGrad();
+
+  int stage() const { return stage_; }
+  const TrainingStage& stage_info() const { return info_; }
+  torch::optim::Adam& optimizer() { return *optimizer_; }
+  const std::vector<at::Tensor>& parameters() const { return params_; }
+
+ private:
+  StageTrainer(ModelBundle* bundle, int stage, const TrainingStage& info,
+               const NoctuaConfig& config);
+
+  ModelBundle* bundle_;
+  int stage_;
+  TrainingStage info_;
+  NoctuaConfig config_;
+  SE3 T_sv_;
+  std::vector<at::Tensor> params_;
+  std::unique_ptr<torch::optim::Adam> optimizer_;
+};
+
+}  // namespace noctua
+
+#endif  // NOCTUA_CORE_TRAIN_TRAINING_STEP_H_

@@ -1,0 +1,14 @@
+noctua_add_test(models_base_test
+  SOURCES method_registry_test.cc model_options_test.cc
+  LIBS noctua_models_base noctua_config)
+
+if(NOCTUA_WITH_TORCH)
+  noctua_add_test(models_test
+    SOURCES tensor_file_test.cc vgg16_test.cc transnet_test.cc perceptual_loss_test.cc
+            feature_ops_test.cc featnet_test.cc soft_matcher_test.cc stereo_points_test.cc
+            pose_losses_test.cc colourspace_test.cc pair_pipeline_test.cc
+    LIBS noctua_models
+    TIMEOUT 300)
+  # The VGG16 import test runs tools/convert_vgg16.py with Debian's python3-torchvision.
+  target_compile_definitions(models_test PRIVATE NOCTUA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
