@@ -8,3 +8,18 @@ if(NOCTUA_WITH_TORCH)
   target_compile_definitions(noctua PRIVATE NOCTUA_HAVE_TORCH=1)
 endif()
 
+# `noctua localize` and RemoteLocalizer, the Localizer over the LocalizePair RPC (issue 6).
+add_library(noctua_remote_localizer remote_localizer.cc)
+target_link_libraries(noctua_remote_localizer
+  PUBLIC noctua_localization_convert noctua_proto gRPC::grpc++ PRIVATE fmt::fmt)
+noctua_target_warnings(noctua_remote_localizer)
+if(TARGET noctua_localize)
+  target_sources(noctua PRIVATE localize_command.cc)
+  target_link_libraries(noctua PRIVATE noctua_remote_localizer noctua_localize
+                                       nlohmann_json::nlohmann_json)
+  target_compile_definitions(noctua PRIVATE NOCTUA_HAVE_LOCALIZE_COMMAND=1)
+endif()
+
+# `noctua job submit|status|list|watch|cancel`: the coordinator's Jobs service (issue 5).
+target_sources(noctua PRIVATE job_command.cc)
+target_link_libraries(noctua PRIVATE noctua_coordinator_client noctua_proto noctua_proto_convert)

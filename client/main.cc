@@ -7,11 +7,15 @@
 
 #include "client/data_command.h"
 #include "client/demo_command.h"
+#include "client/job_command.h"
 #ifdef NOCTUA_HAVE_TORCH
 #include "client/eval_command.h"
 #include "client/train_command.h"
 #endif
 #include "client/synth_command.h"
+#ifdef NOCTUA_HAVE_LOCALIZE_COMMAND
+#include "client/localize_command.h"
+#endif
 #include "core/config/command_line.h"
 #include "core/util/json_fields.h"
 
@@ -44,8 +48,12 @@ int Main(int argc, char** argv) {
   std::function<int()> run;
   AddConfigCommand(&app, &common, &run);
   AddDemoCommand(&app, &common, &run);
+  AddJobCommand(&app, &common, &run);
   AddDataCommand(&app, &common, &run);
   AddSynthCommands(&app, &common, &run);
+#ifdef NOCTUA_HAVE_LOCALIZE_COMMAND
+  AddLocalizeCommand(&app, &common, &run);
+#endif
 #ifdef NOCTUA_HAVE_TORCH
   AddTrainCommand(&app, &common, &run);
   AddEvalCommand(&app, &common, &run);

@@ -32,3 +32,9 @@ target_link_libraries(noctua_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 add_library(noctua_proto_convert convert/status_convert.cc convert/geometry_convert.cc)
 target_link_libraries(noctua_proto_convert PUBLIC noctua_proto noctua_geometry noctua_util)
 noctua_target_warnings(noctua_proto_convert)
+
+# LocalizePair requests and responses (issue 6): decoding, validation, encoding. Torch-free.
+add_library(noctua_localization_convert convert/localization_convert.cc)
+target_link_libraries(noctua_localization_convert PUBLIC noctua_proto_convert noctua_data
+                                                        noctua_geometry noctua_util)
+noctua_target_warnings(noctua_localization_convert)

@@ -1,11 +1,13 @@
 // noctua-coordinator: holds training jobs, shards pairs across workers, runs rendezvous and
-// fault handling (docs/design.md). This binary serves gRPC health and reflection; the job and
-// worker services register on the same shell.
+// fault handling (docs/distributed.md). Serves noctua.v1.Jobs and noctua.v1.Workers next to
+// gRPC health and reflection; job state persists in --state-dir and survives restarts.
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
 #include "core/config/command_line.h"
 #include "core/util/files.h"
+#include "server/coordinator/coordinator.h"
+#include "server/coordinator/rpc_security.h"
 #include "server/grpc_server.h"
 
 int main(int argc, char** argv) {
@@ -16,10 +18,24 @@ int main(int argc, char** argv) {
   ServerFlags server_flags;
   server_flags.listen = "0.0.0.0:50051";
   std::string state_dir = "noctua-state";
+  std::string token_file;
+  bool no_auth = false;
+  std::string verify = "size";
+  TlsFlags tls;
   AddCommonFlags(&app, &common);
   AddServerFlags(&app, &server_flags);
   app.add_option("--state-dir", state_dir, "Directory for the coordinator's persistent job state")
       ->capture_default_str();
+  app.add_option("--token-file", token_file,
+                 "File holding the shared token every RPC must carry (default: "
+                 "<state-dir>/token, created with a random token if missing)");
+  app.add_flag("--no-auth", no_auth,
+               "Accept RPCs without a token (only for closed networks and tests)");
+  app.add_option("--verify-checkpoints", verify,
+                 "What to check of a committed checkpoint file: none, size or crc32")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"none", "size", "crc32"}));
+  AddServerTlsFlags(&app, &tls);
   NOCTUA_CLI_PARSE(app, argc, argv);
 
   StatusOr<NoctuaConfig> config = SetUpProcess(common, "coordinator");
@@ -27,10 +43,35 @@ int main(int argc, char** argv) {
   if (Status s = MakeDirectories(state_dir); !s.ok()) {
     return ReportFatal("noctua-coordinator", s.WithContext("--state-dir"));
   }
+  CoordinatorOptions options;
+  options.store.state_dir = state_dir;
+  options.store.verify = verify == "none"    ? CheckpointVerification::kNone
+                         : verify == "crc32" ? CheckpointVerification::kCrc32
+                                             : CheckpointVerification::kSize;
+  if (!no_auth) {
+    StatusOr<std::string> token = token_file.empty()
+                                      ? LoadOrCreateTokenFile(state_dir + "/token")
+                                      : LoadToken(token_file);
+    if (!token.ok()) return ReportFatal("noctua-coordinator", token.status());
+    options.token = *token;
+    spdlog::info("RPCs need the token in {}", token_file.empty() ? state_dir + "/token" : token_file);
+  } else {
+    spdlog::warn("--no-auth: RPCs are not authenticated");
+  }
+  StatusOr<std::shared_ptr<grpc::ServerCredentials>> creds = MakeServerCredentials(tls);
+  if (!creds.ok()) return ReportFatal("noctua-coordinator", creds.status());
+
+  StatusOr<std::unique_ptr<Coordinator>> coordinator = Coordinator::Create(options);
+  if (!coordinator.ok()) {
+    return ReportFatal("noctua-coordinator", coordinator.status().WithContext("--state-dir " + state_dir));
+  }
   ServerShell shell(server_flags);
-  if (Status s = shell.Start({}); !s.ok()) return ReportFatal("noctua-coordinator", s);
-  shell.SetServing(true);
-  spdlog::info("state in {}", state_dir);
-  shell.WaitForShutdownSignal();
+  if (Status s = shell.Start((*coordinator)->services(), *creds); !s.ok()) {
+    return ReportFatal("noctua-coordinator", s);
+  }
+  (*coordinator)->Start();
+  shell.SetServing(true, {"noctua.v1.Jobs", "noctua.v1.Workers"});
+  spdlog::info("state in {}{}", state_dir, tls.cert.empty() ? "" : " (TLS)");
+  shell.WaitForShutdownSignal([&] { (*coordinator)->Stop(); });
   return 0;
 }

@@ -33,11 +33,13 @@ void ServerShell::BlockShutdownSignals() {
   pthread_sigmask(SIG_BLOCK, &set, nullptr);
 }
 
-Status ServerShell::Start(const std::vector<grpc::Service*>& services) {
+Status ServerShell::Start(const std::vector<grpc::Service*>& services,
+                          std::shared_ptr<grpc::ServerCredentials> credentials) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(flags_.listen, grpc::InsecureServerCredentials(), &port_);
+  builder.AddListeningPort(flags_.listen,
+                           credentials ? credentials : grpc::InsecureServerCredentials(), &port_);
   builder.SetMaxReceiveMessageSize(flags_.max_message_mb * 1024 * 1024);
   for (grpc::Service* s : services) builder.RegisterService(s);
   server_ = builder.BuildAndStart();
@@ -59,7 +61,7 @@ void ServerShell::SetServing(bool serving, const std::vector<std::string>& servi
   for (const std::string& name : service_names) health->SetServingStatus(name, serving);
 }
 
-void ServerShell::WaitForShutdownSignal() {
+void ServerShell::WaitForShutdownSignal(const std::function<void()>& before_shutdown) {
   sigset_t set;
   sigemptyset(&set);
   sigaddset(&set, SIGTERM);
@@ -68,6 +70,7 @@ void ServerShell::WaitForShutdownSignal() {
   sigwait(&set, &sig);
   spdlog::info("received {}, shutting down (grace {} s)", sig == SIGTERM ? "SIGTERM" : "SIGINT",
                flags_.shutdown_grace_s);
+  if (before_shutdown) before_shutdown();
   Shutdown();
 }
 

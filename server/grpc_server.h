@@ -7,6 +7,7 @@
 #define NOCTUA_SERVER_GRPC_SERVER_H_
 
 #include <chrono>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -35,16 +36,19 @@ class ServerShell {
 
   explicit ServerShell(ServerFlags flags) : flags_(std::move(flags)) {}
 
-  // `services` are not owned and must outlive the shell.
-  Status Start(const std::vector<grpc::Service*>& services);
+  // `services` are not owned and must outlive the shell. `credentials`: null for plaintext
+  // (the default), or e.g. grpc::SslServerCredentials for TLS.
+  Status Start(const std::vector<grpc::Service*>& services,
+               std::shared_ptr<grpc::ServerCredentials> credentials = nullptr);
   int port() const { return port_; }
   grpc::Server* server() { return server_.get(); }
 
   // Sets the overall health status ("" service) and the named services' statuses.
   void SetServing(bool serving, const std::vector<std::string>& service_names = {});
 
-  // Blocks until SIGTERM or SIGINT arrives, then shuts down with the grace period.
-  void WaitForShutdownSignal();
+  // Blocks until SIGTERM or SIGINT arrives, then runs `before_shutdown` (if set: e.g. to
+  // wake long-polling handlers) and shuts down with the grace period.
+  void WaitForShutdownSignal(const std::function<void()>& before_shutdown = {});
   void Shutdown();
 
  private:

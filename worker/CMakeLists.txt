@@ -1,3 +1,31 @@
+# worker/: noctua-worker and the worker library (docs/distributed.md).
+option(NOCTUA_WITH_NCCL "Worker: the NCCL path for CUDA devices (needs a CUDA libtorch)" OFF)
+if(NOCTUA_WITH_TORCH)
+  add_library(noctua_worker
+    process_group.cc
+    rpc_store.cc
+    grad_reducer.cc
+    heartbeat.cc
+    toy_regression.cc
+    model_registry.cc
+    default_models.cc
+    worker.cc)
+  target_link_libraries(noctua_worker
+    PUBLIC noctua_checkpoint noctua_config noctua_coordinator_client noctua_proto noctua_proto_convert
+           ${TORCH_LIBRARIES} gRPC::grpc++)
+  target_include_directories(noctua_worker SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
+  # The c10d Gloo declarations are guarded by USE_C10D_GLOO (libtorch was built with it).
+  target_compile_definitions(noctua_worker PUBLIC USE_C10D_GLOO)
+  if(NOCTUA_WITH_NCCL)
+    target_compile_definitions(noctua_worker PUBLIC NOCTUA_WITH_NCCL USE_C10D_NCCL)
+  endif()
+  noctua_target_warnings(noctua_worker)
+endif()
+
 add_executable(noctua-worker worker_main.cc)
-target_link_libraries(noctua-worker PRIVATE noctua_config gRPC::grpc++)
+target_link_libraries(noctua-worker PRIVATE noctua_config noctua_coordinator_client gRPC::grpc++)
+if(NOCTUA_WITH_TORCH)
+  target_link_libraries(noctua-worker PRIVATE noctua_worker)
+  target_compile_definitions(noctua-worker PRIVATE NOCTUA_WORKER_WITH_TORCH)
+endif()
 noctua_target_warnings(noctua-worker)

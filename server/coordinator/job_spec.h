@@ -1,0 +1,26 @@
+// Validation of a submitted JobSpec: defaults filled in, every problem an INVALID_ARGUMENT
+// naming the field ("spec.min_workers: must be >= 1", "spec.config_json: train.epochs: ...").
+// Thread-safety: pure functions.
+#ifndef NOCTUA_SERVER_COORDINATOR_JOB_SPEC_H_
+#define NOCTUA_SERVER_COORDINATOR_JOB_SPEC_H_
+
+#include <cstdint>
+
+#include "core/util/status.h"
+#include "noctua/v1/jobs.pb.h"
+#include "server/coordinator/sharding.h"
+
+namespace noctua {
+
+// What the coordinator derives from a spec's config: the step schedule and the seed.
+struct JobPlan {
+  TrainSchedule schedule;
+  int64_t seed = 0;
+};
+
+// Returns the effective spec (zeros replaced by the documented defaults) and its plan.
+StatusOr<v1::JobSpec> ValidateJobSpec(const v1::JobSpec& spec, JobPlan* plan);
+
+}  // namespace noctua
+
+#endif  // NOCTUA_SERVER_COORDINATOR_JOB_SPEC_H_

@@ -1,0 +1,424 @@
+// The JobStore's state machine, driven directly with a fake clock: validation, rendezvous
+// between min and max workers, heartbeat deadlines, stale rounds, shards, commits, scale-up,
+// restart from the journal.
+#include "server/coordinator/job_store.h"
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <set>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "core/util/files.h"
+#include "server/coordinator/file_crc.h"
+
+namespace noctua {
+namespace {
+
+using std::chrono::milliseconds;
+
+class JobStoreTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = ::testing::TempDir() + "/noctua_jobstore_" + std::to_string(::getpid()) + "_" +
+           ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    std::filesystem::remove_all(dir_);
+    ASSERT_TRUE(MakeDirectories(dir_ + "/ck").ok());
+    Reopen();
+  }
+  void Reopen() {
+    store_.reset();
+    JobStoreOptions o;
+    o.state_dir = dir_ + "/state";
+    o.clock = [this] { return now_; };
+    auto s = JobStore::Open(o);
+    ASSERT_TRUE(s.ok()) << s.status();
+    store_ = std::move(*s);
+  }
+  void Advance(double seconds) {
+    now_ += std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+        std::chrono::duration<double>(seconds));
+  }
+  v1::JobSpec Spec(int min_w, int max_w, int64_t samples = 40, int batch = 8, int epochs = 2) {
+    v1::JobSpec s;
+    s.set_model("toy-regression");
+    s.set_num_samples(samples);
+    s.set_config_json("{\"train\": {\"epochs\": " + std::to_string(epochs) +
+                      ", \"batch_size\": " + std::to_string(batch) + ", \"seed\": 5}}");
+    s.set_min_workers(min_w);
+    s.set_max_workers(max_w);
+    s.set_checkpoint_dir(dir_ + "/ck");
+    s.set_heartbeat_timeout_s(5);
+    s.set_rendezvous_grace_s(1);
+    return s;
+  }
+  std::string Submit(const v1::JobSpec& spec) {
+    auto st = store_->Submit(spec);
+    EXPECT_TRUE(st.ok()) << st.status();
+    return st.ok() ? st->job_id() : "";
+  }
+  v1::JoinResponse Join(const std::string& worker_id, const std::string& job = "",
+                        int64_t failed_round = 0) {
+    v1::JoinRequest r;
+    r.set_worker_id(worker_id);
+    r.set_name(worker_id);
+    r.set_job_id(job);
+    r.set_host("127.0.0.1");
+    r.set_failed_round(failed_round);
+    auto resp = store_->Join(r, milliseconds(0), {});
+    EXPECT_TRUE(resp.ok()) << resp.status();
+    return resp.ok() ? *resp : v1::JoinResponse();
+  }
+  static v1::WorkerScope Scope(const std::string& job, const std::string& w, int64_t round) {
+    v1::WorkerScope s;
+    s.set_job_id(job);
+    s.set_worker_id(w);
+    s.set_round(round);
+    return s;
+  }
+  StatusOr<v1::HeartbeatResponse> Beat(const std::string& job, const std::string& w, int64_t round) {
+    v1::HeartbeatRequest r;
+    *r.mutable_scope() = Scope(job, w, round);
+    return store_->Heartbeat(r);
+  }
+  // Writes a checkpoint file and commits it for rank 0 `w`.
+  StatusOr<v1::CommitCheckpointResponse> CommitAt(const std::string& job, const std::string& w,
+                                                  int64_t round, int64_t epoch, int64_t step_in_epoch,
+                                                  int64_t global_step, bool final = false) {
+    const std::string path = dir_ + "/ck/" + job + "/step-" + std::to_string(global_step);
+    EXPECT_TRUE(MakeDirectories(dir_ + "/ck/" + job).ok());
+    EXPECT_TRUE(WriteFileAtomic(path, "checkpoint bytes " + std::to_string(global_step)).ok());
+    v1::CommitCheckpointRequest req;
+    *req.mutable_scope() = Scope(job, w, round);
+    v1::CheckpointRef* c = req.mutable_checkpoint();
+    c->set_path(path);
+    c->set_size_bytes(static_cast<int64_t>(std::filesystem::file_size(path)));
+    c->set_crc32(*FileCrc32(path));
+    c->set_epoch(epoch);
+    c->set_step_in_epoch(step_in_epoch);
+    c->set_global_step(global_step);
+    req.set_final(final);
+    return store_->Commit(req);
+  }
+
+  std::string dir_;
+  std::chrono::steady_clock::time_point now_{std::chrono::hours(1000)};
+  std::unique_ptr<JobStore> store_;
+};
+
+TEST_F(JobStoreTest, MalformedSpecsNameTheField) {
+  struct Case {
+    std::function<void(v1::JobSpec*)> mutate;
+    std::string field;
+  };
+  const std::vector<Case> cases = {
+      {[](v1::JobSpec* s) { s->set_min_workers(0); }, "spec.min_workers"},
+      {[](v1::JobSpec* s) { s->set_max_workers(1); s->set_min_workers(2); }, "spec.max_workers"},
+      {[](v1::JobSpec* s) { s->set_num_samples(0); }, "spec.num_samples"},
+      {[](v1::JobSpec* s) { s->set_model(""); }, "spec.model"},
+      {[](v1::JobSpec* s) { s->set_model("../x"); }, "spec.model"},
+      {[](v1::JobSpec* s) { s->set_checkpoint_dir("relative/dir"); }, "spec.checkpoint_dir"},
+      {[](v1::JobSpec* s) { s->set_heartbeat_timeout_s(-1); }, "spec.heartbeat_timeout_s"},
+      {[](v1::JobSpec* s) { s->set_config_json("{\"train\": {\"epochs\": 0}}"); },
+       "spec.config_json: train.epochs"},
+      {[](v1::JobSpec* s) { s->set_config_json("{\"train\": {\"batch_size\": \"big\"}}"); },
+       "spec.config_json: train.batch_size"},
+      {[](v1::JobSpec* s) { s->set_config_json("{\"trian\": {}}"); }, "spec.config_json: trian"},
+      {[](v1::JobSpec* s) { s->set_config_json("{not json"); }, "spec.config_json"},
+      {[](v1::JobSpec* s) { s->set_num_samples(4); }, "train.batch_size"},
+  };
+  for (const Case& c : cases) {
+    v1::JobSpec spec = Spec(1, 1);
+    c.mutate(&spec);
+    auto st = store_->Submit(spec);
+    ASSERT_FALSE(st.ok()) << c.field;
+    EXPECT_EQ(st.status().code(), StatusCode::kInvalidArgument) << c.field;
+    EXPECT_NE(st.status().message().find(c.field), std::string::npos)
+        << c.field << ": " << st.status().message();
+  }
+  EXPECT_TRUE(store_->List(true).empty());  // nothing was stored
+  // Defaults are filled in.
+  auto st = store_->Submit(Spec(2, 0));
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->spec().max_workers(), 2);
+  EXPECT_EQ(st->spec().collective_timeout_s(), 60);
+  EXPECT_EQ(st->steps_per_epoch(), 5);
+  EXPECT_EQ(st->total_steps(), 10);
+}
+
+TEST_F(JobStoreTest, RoundWaitsForTheGraceBetweenMinAndMax) {
+  const std::string job = Submit(Spec(2, 3));
+  EXPECT_EQ(Join("a").outcome(), v1::JoinResponse::WAIT);
+  EXPECT_EQ(Join("b").outcome(), v1::JoinResponse::WAIT);  // min reached, grace running
+  Advance(0.5);
+  store_->Tick();
+  EXPECT_EQ(Join("a").outcome(), v1::JoinResponse::WAIT);
+  Advance(0.6);
+  store_->Tick();
+  v1::JoinResponse a = Join("a");
+  ASSERT_EQ(a.outcome(), v1::JoinResponse::ASSIGNED);
+  EXPECT_EQ(a.round(), 1);
+  EXPECT_EQ(a.world_size(), 2);
+  EXPECT_EQ(a.rank(), 0);
+  EXPECT_EQ(Join("b").rank(), 1);
+  EXPECT_TRUE(a.restore().path().empty());
+  EXPECT_EQ(store_->Get(job)->state(), v1::JOB_RUNNING);
+}
+
+TEST_F(JobStoreTest, RoundStartsAtOnceWithMaxWorkers) {
+  Submit(Spec(1, 2));
+  Join("a");
+  v1::JoinResponse b = Join("b");
+  ASSERT_EQ(b.outcome(), v1::JoinResponse::ASSIGNED);
+  EXPECT_EQ(b.world_size(), 2);
+  // A third worker has no job to serve (max reached, no other job).
+  EXPECT_EQ(Join("c").outcome(), v1::JoinResponse::NO_JOB);
+}
+
+TEST_F(JobStoreTest, MissedHeartbeatEndsTheRoundAndSurvivorsReform) {
+  const std::string job = Submit(Spec(1, 2));
+  Join("a");
+  ASSERT_EQ(Join("b").outcome(), v1::JoinResponse::ASSIGNED);
+  ASSERT_TRUE(Beat(job, "a", 1).ok());
+  Advance(3);
+  ASSERT_TRUE(Beat(job, "a", 1).ok());  // a keeps beating, b goes silent
+  Advance(3);
+  store_->Tick();  // b is past its 5 s deadline
+  auto stale = Beat(job, "a", 1);
+  ASSERT_FALSE(stale.ok());
+  EXPECT_EQ(stale.status().code(), StatusCode::kAborted);
+  EXPECT_NE(stale.status().message().find("stale round 1"), std::string::npos);
+  v1::JoinResponse a = Join("a", job, /*failed_round=*/1);
+  ASSERT_EQ(a.outcome(), v1::JoinResponse::ASSIGNED);  // survivors known: no grace wait
+  EXPECT_EQ(a.round(), 2);
+  EXPECT_EQ(a.world_size(), 1);
+  EXPECT_EQ(store_->Get(job)->rounds_started(), 2);
+}
+
+TEST_F(JobStoreTest, StaleRoundsAndStrangersAreRefused) {
+  const std::string job = Submit(Spec(1, 1));
+  ASSERT_EQ(Join("a").outcome(), v1::JoinResponse::ASSIGNED);
+  v1::GetAssignmentRequest req;
+  req.set_epoch(0);
+  for (int64_t round : {0, 2}) {
+    *req.mutable_scope() = Scope(job, "a", round);
+    auto r = store_->GetAssignment(req);
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), StatusCode::kAborted) << round;
+  }
+  *req.mutable_scope() = Scope(job, "stranger", 1);
+  EXPECT_EQ(store_->GetAssignment(req).status().code(), StatusCode::kAborted);
+  *req.mutable_scope() = Scope(job, "a", 1);
+  ASSERT_TRUE(store_->GetAssignment(req).ok());
+  // The round ends (a joins again): its scope, store included, is stale.
+  auto scope = store_->StoreScope(Scope(job, "a", 1));
+  ASSERT_TRUE(scope.ok());
+  ASSERT_TRUE(store_->round_store().Set(*scope, "k", "v").ok());
+  ASSERT_EQ(Join("a", job, 1).round(), 2);
+  EXPECT_EQ(store_->GetAssignment(req).status().code(), StatusCode::kAborted);
+  EXPECT_EQ(store_->StoreScope(Scope(job, "a", 1)).status().code(), StatusCode::kAborted);
+  EXPECT_EQ(store_->round_store().Set(*scope, "k", "v").code(), StatusCode::kAborted);
+}
+
+TEST_F(JobStoreTest, AssignmentsCoverEachStepOnceAndResumeAfterACheckpoint) {
+  const std::string job = Submit(Spec(1, 2, /*samples=*/37, /*batch=*/8, /*epochs=*/2));
+  Join("a");
+  ASSERT_EQ(Join("b").world_size(), 2);
+  std::set<int64_t> all;
+  for (const char* w : {"a", "b"}) {
+    v1::GetAssignmentRequest req;
+    *req.mutable_scope() = Scope(job, w, 1);
+    req.set_epoch(0);
+    auto asg = store_->GetAssignment(req);
+    ASSERT_TRUE(asg.ok()) << asg.status();
+    ASSERT_EQ(asg->steps_size(), 5);
+    EXPECT_EQ(asg->steps(4).global_count(), 5);
+    for (const auto& s : asg->steps()) {
+      for (int64_t id : s.sample_ids()) EXPECT_TRUE(all.insert(id).second) << id;
+    }
+  }
+  EXPECT_EQ(all.size(), 37u);
+  // Rank 0 commits after step 3 of epoch 0; a later round starts there.
+  ASSERT_TRUE(CommitAt(job, "a", 1, 0, 3, 3).ok());
+  v1::LeaveRequest leave;
+  *leave.mutable_scope() = Scope(job, "b", 1);
+  leave.set_reason("test");
+  ASSERT_TRUE(store_->Leave(leave).ok());
+  v1::JoinResponse a = Join("a", job, 1);
+  ASSERT_EQ(a.outcome(), v1::JoinResponse::ASSIGNED);
+  EXPECT_EQ(a.restore().global_step(), 3);
+  v1::GetAssignmentRequest req;
+  *req.mutable_scope() = Scope(job, "a", 2);
+  req.set_epoch(0);
+  auto asg = store_->GetAssignment(req);
+  ASSERT_TRUE(asg.ok());
+  EXPECT_EQ(asg->first_step(), 3);
+  ASSERT_EQ(asg->steps_size(), 2);
+  EXPECT_EQ(asg->steps(0).sample_ids_size(), 8);  // the whole batch for the single rank
+}
+
+TEST_F(JobStoreTest, CommitsAreValidated) {
+  const std::string job = Submit(Spec(2, 2));
+  Join("a");
+  Join("b");
+  auto by_rank1 = CommitAt(job, "b", 1, 0, 2, 2);
+  EXPECT_EQ(by_rank1.status().code(), StatusCode::kFailedPrecondition);
+  auto mismatch = CommitAt(job, "a", 1, 0, 3, 2);
+  EXPECT_EQ(mismatch.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(mismatch.status().message().find("checkpoint.epoch/step_in_epoch"), std::string::npos);
+  auto not_final = CommitAt(job, "a", 1, 2, 0, 10, /*final=*/false);
+  EXPECT_EQ(not_final.status().code(), StatusCode::kInvalidArgument);
+  v1::CommitCheckpointRequest outside;
+  *outside.mutable_scope() = Scope(job, "a", 1);
+  outside.mutable_checkpoint()->set_path("/etc/passwd");
+  outside.mutable_checkpoint()->set_global_step(1);
+  EXPECT_EQ(store_->Commit(outside).status().code(), StatusCode::kInvalidArgument);
+  v1::CommitCheckpointRequest missing = outside;
+  missing.mutable_checkpoint()->set_path(dir_ + "/ck/" + job + "/nothing-here");
+  missing.mutable_checkpoint()->set_epoch(0);
+  missing.mutable_checkpoint()->set_step_in_epoch(1);
+  EXPECT_EQ(store_->Commit(missing).status().code(), StatusCode::kNotFound);
+  ASSERT_TRUE(CommitAt(job, "a", 1, 0, 2, 2).ok());
+  EXPECT_EQ(CommitAt(job, "a", 1, 0, 1, 1).status().code(), StatusCode::kFailedPrecondition);
+  ASSERT_TRUE(CommitAt(job, "a", 1, 1, 0, 5).ok());
+  auto third = CommitAt(job, "a", 1, 1, 2, 7);
+  ASSERT_TRUE(third.ok());
+  ASSERT_EQ(third->release_paths_size(), 1);  // keep_checkpoints = 2
+  EXPECT_NE(third->release_paths(0).find("step-2"), std::string::npos);
+  ASSERT_TRUE(CommitAt(job, "a", 1, 2, 0, 10, /*final=*/true).ok());
+  auto st = store_->Get(job);
+  EXPECT_EQ(st->state(), v1::JOB_SUCCEEDED);
+  EXPECT_EQ(st->last_checkpoint().global_step(), 10);
+  auto hb = Beat(job, "b", 1);  // rank 1 learns that the job is done
+  ASSERT_TRUE(hb.ok());
+  EXPECT_EQ(hb->job_state(), v1::JOB_SUCCEEDED);
+}
+
+TEST_F(JobStoreTest, WaitingWorkersJoinAtTheNextCheckpoint) {
+  const std::string job = Submit(Spec(1, 2));
+  ASSERT_EQ(Join("a").outcome(), v1::JoinResponse::WAIT);
+  Advance(1.1);
+  store_->Tick();
+  ASSERT_EQ(Join("a").world_size(), 1);
+  EXPECT_EQ(Join("b", job).outcome(), v1::JoinResponse::WAIT);  // round 1 is running
+  auto c = CommitAt(job, "a", 1, 0, 2, 2);
+  ASSERT_TRUE(c.ok());
+  EXPECT_TRUE(c->round_ended());
+  v1::JoinResponse a = Join("a", job, 1);
+  ASSERT_EQ(a.outcome(), v1::JoinResponse::ASSIGNED);
+  EXPECT_EQ(a.round(), 2);
+  EXPECT_EQ(a.world_size(), 2);
+  EXPECT_EQ(a.restore().global_step(), 2);
+}
+
+TEST_F(JobStoreTest, RestartResumesFromTheJournal) {
+  const std::string job = Submit(Spec(1, 1));
+  ASSERT_EQ(Join("a").outcome(), v1::JoinResponse::ASSIGNED);
+  ASSERT_TRUE(CommitAt(job, "a", 1, 0, 3, 3).ok());
+  ASSERT_TRUE(CommitAt(job, "a", 1, 1, 0, 5).ok());
+  Reopen();  // the coordinator restarts on the same state
+  auto st = store_->Get(job);
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->state(), v1::JOB_PENDING);
+  EXPECT_EQ(st->round(), 1);
+  EXPECT_EQ(st->last_checkpoint().global_step(), 5);
+  EXPECT_EQ(st->spec().num_samples(), 40);
+  // Old-round calls are refused; the worker joins again and resumes from step 5.
+  EXPECT_EQ(Beat(job, "a", 1).status().code(), StatusCode::kAborted);
+  v1::JoinResponse a = Join("a", job);
+  ASSERT_EQ(a.outcome(), v1::JoinResponse::ASSIGNED);
+  EXPECT_EQ(a.round(), 2);
+  EXPECT_EQ(a.restore().global_step(), 5);
+  EXPECT_EQ(a.restore().epoch(), 1);
+  // New submissions continue the numbering.
+  EXPECT_EQ(Submit(Spec(1, 1)), "job-000002");
+  Reopen();
+  EXPECT_EQ(store_->Get(job)->round(), 2);
+}
+
+TEST_F(JobStoreTest, CancelAndUnrunnableAndMaxWaitEndJobs) {
+  const std::string a = Submit(Spec(1, 1));
+  ASSERT_EQ(Join("w1", a).outcome(), v1::JoinResponse::ASSIGNED);
+  auto c = store_->Cancel(a, "no longer needed");
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(c->state(), v1::JOB_CANCELLED);
+  EXPECT_EQ(store_->Cancel(a, "").status().code(), StatusCode::kFailedPrecondition);
+  auto hb = Beat(a, "w1", 1);
+  ASSERT_TRUE(hb.ok());
+  EXPECT_EQ(hb->job_state(), v1::JOB_CANCELLED);
+  EXPECT_EQ(Join("w1", a).outcome(), v1::JoinResponse::JOB_FINISHED);
+
+  const std::string b = Submit(Spec(1, 1));
+  ASSERT_EQ(Join("w2", b).outcome(), v1::JoinResponse::ASSIGNED);
+  v1::LeaveRequest leave;
+  *leave.mutable_scope() = Scope(b, "w2", 1);
+  leave.set_reason("spec.model: no model 'x'");
+  leave.set_job_unrunnable(true);
+  ASSERT_TRUE(store_->Leave(leave).ok());
+  EXPECT_EQ(store_->Get(b)->state(), v1::JOB_FAILED);
+  EXPECT_NE(store_->Get(b)->message().find("no model 'x'"), std::string::npos);
+
+  v1::JobSpec spec = Spec(2, 2);
+  spec.set_max_wait_s(10);
+  const std::string d = Submit(spec);
+  store_->Tick();
+  Advance(11);
+  store_->Tick();
+  EXPECT_EQ(store_->Get(d)->state(), v1::JOB_FAILED);
+  // The journal keeps every outcome.
+  Reopen();
+  EXPECT_EQ(store_->Get(a)->state(), v1::JOB_CANCELLED);
+  EXPECT_EQ(store_->Get(b)->state(), v1::JOB_FAILED);
+  EXPECT_EQ(store_->Get(d)->state(), v1::JOB_FAILED);
+}
+
+TEST_F(JobStoreTest, BlockedStoreWaitEndsWhenTheRoundEnds) {
+  const std::string job = Submit(Spec(1, 1));
+  ASSERT_EQ(Join("a").outcome(), v1::JoinResponse::ASSIGNED);
+  auto scope = store_->StoreScope(Scope(job, "a", 1));
+  ASSERT_TRUE(scope.ok());
+  Status result;
+  std::thread waiter([&] {
+    auto r = store_->round_store().Get(*scope, "never", milliseconds(10000), {});
+    result = r.status();
+  });
+  std::this_thread::sleep_for(milliseconds(100));
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(store_->Cancel(job, "").ok());
+  waiter.join();
+  EXPECT_EQ(result.code(), StatusCode::kAborted);
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, milliseconds(2000));
+}
+
+TEST_F(JobStoreTest, WatchReportsEventsInOrder) {
+  const std::string job = Submit(Spec(1, 1));
+  uint64_t cursor = 0;
+  auto first = store_->WatchNext(job, &cursor, milliseconds(0), {});
+  ASSERT_TRUE(first.ok());
+  ASSERT_EQ(first->size(), 1u);
+  EXPECT_EQ((*first)[0].kind(), v1::JobEvent::SNAPSHOT);
+  Join("a");
+  auto next = store_->WatchNext(job, &cursor, milliseconds(0), {});
+  ASSERT_TRUE(next.ok());
+  ASSERT_FALSE(next->empty());
+  EXPECT_EQ(next->back().kind(), v1::JobEvent::MEMBERSHIP);
+  EXPECT_NE(next->back().text().find("round 1 started"), std::string::npos);
+  EXPECT_EQ(next->back().status().state(), v1::JOB_RUNNING);
+  for (int i = 1; i <= 3; ++i) {
+    v1::ProgressReport p;
+    *p.mutable_scope() = Scope(job, "a", 1);
+    p.set_global_step(i);
+    p.set_pairs(8);
+    (*p.mutable_losses())["mse"] = 1.0 / i;
+    ASSERT_TRUE(store_->ReportProgress(p).ok());
+  }
+  auto progress = store_->WatchNext(job, &cursor, milliseconds(0), {});
+  ASSERT_EQ(progress->size(), 1u);  // three reports merged into the latest
+  EXPECT_EQ((*progress)[0].status().global_step(), 3);
+  EXPECT_DOUBLE_EQ((*progress)[0].status().losses().at("mse"), 1.0 / 3);
+}
+
+}  // namespace
+}  // namespace noctua

@@ -1,0 +1,245 @@
+// The distributed training service end to end, as processes on loopback: noctua-coordinator,
+// 2 or 3 noctua-worker processes training the toy model, and the `noctua job` client.
+//
+// Every scenario checks the result numerically: from the workers' sample logs, the committed
+// updates (each step as executed by the latest round that ran it) must hold every pair of
+// every epoch exactly once, and replaying exactly those updates in one process (gradients
+// accumulated over the same per-rank micro-batches in the same order, same seed) must give
+// the parameters every rank ended with.
+#include <signal.h>
+
+#include <filesystem>
+#include <set>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "tests/dist/service_harness.h"
+
+namespace noctua {
+namespace {
+
+// float32 parameters after tens of Adam steps: the all-reduce sums in a different order
+// than the replay does, so equality holds to rounding, not bit for bit.
+constexpr double kReplayTolerance = 2e-5;
+
+struct Job {
+  int64_t samples = 610;
+  int batch = 20;
+  int epochs = 2;
+  int64_t seed = 17;
+  double lr = 0.01;
+  double clip = 1.0;
+  int micro = 3;
+  int checkpoint_every = 8;
+  int min_workers = 2, max_workers = 2;
+  double heartbeat_timeout = 10;
+
+  int freeze_first_layer_epochs = 0;
+
+  ToyRegressionOptions model() const {
+    ToyRegressionOptions o;
+    o.hidden = 32;
+    o.freeze_first_layer_epochs = freeze_first_layer_epochs;
+    return o;
+  }
+  TrainSchedule schedule() const { return TrainSchedule{samples, batch, epochs}; }
+  v1::JobSpec Spec(const std::string& checkpoint_dir) const {
+    v1::JobSpec s;
+    s.set_name("service-test");
+    s.set_model("toy-regression");
+    s.set_model_options("{\"hidden\": 32, \"freeze_first_layer_epochs\": " +
+                        std::to_string(freeze_first_layer_epochs) + "}");
+    s.set_num_samples(samples);
+    s.set_config_json("{\"train\": {\"epochs\": " + std::to_string(epochs) +
+                      ", \"batch_size\": " + std::to_string(batch) +
+                      ", \"seed\": " + std::to_string(seed) +
+                      ", \"learning_rate\": " + std::to_string(lr) +
+                      ", \"grad_clip_norm\": " + std::to_string(clip) + "}}");
+    s.set_micro_batch_size(micro);
+    s.set_min_workers(min_workers);
+    s.set_max_workers(max_workers);
+    s.set_checkpoint_dir(checkpoint_dir);
+    s.set_checkpoint_every_steps(checkpoint_every);
+    s.set_heartbeat_timeout_s(heartbeat_timeout);
+    s.set_rendezvous_grace_s(0.5);
+    s.set_collective_timeout_s(30);
+    return s;
+  }
+};
+
+bool Ended(const v1::JobStatus& s) {
+  return s.state() == v1::JOB_SUCCEEDED || s.state() == v1::JOB_FAILED ||
+         s.state() == v1::JOB_CANCELLED;
+}
+
+// The final round's ranks hold identical parameters, equal to the replay of the committed
+// updates. Returns the round -> restore step map for further checks.
+std::map<int64_t, int64_t> CheckResult(Cluster& cluster, const Job& job, int final_world) {
+  std::map<int64_t, int64_t> restore;
+  const auto lineage = CommittedLineage(ReadSampleLogs(cluster.sample_logs()), job.schedule(),
+                                        job.checkpoint_every, &restore);
+  EXPECT_EQ(static_cast<int64_t>(lineage.size()), job.schedule().total_steps());
+  if (lineage.empty()) return restore;
+  EXPECT_EQ(lineage.rbegin()->second.world, final_world);
+  std::vector<std::vector<at::Tensor>> ranks;
+  for (int r = 0; r < final_world; ++r) {
+    const std::string path = cluster.final_state_dir() + "/rank-" + std::to_string(r) + ".nck";
+    EXPECT_TRUE(std::filesystem::exists(path)) << path;
+    ranks.push_back(LoadToyState(path, job.model()));
+  }
+  for (int r = 1; r < final_world; ++r) {
+    EXPECT_EQ(MaxAbsDiff(ranks[0], ranks[r]), 0.0) << "rank " << r << " differs from rank 0";
+  }
+  auto replay = ReplayLineage(lineage, job.model(), job.lr, job.clip, job.seed);
+  const std::vector<at::Tensor> expected = StateOf(*replay);
+  const double diff = MaxAbsDiff(ranks[0], expected);
+  EXPECT_LT(diff, kReplayTolerance) << "distributed result vs single-process replay";
+  // The replay is not trivially close: training moved the parameters far more than that.
+  auto untrained = ToyRegressionModel::Create(job.model(), job.lr, job.clip, job.seed, "cpu");
+  EXPECT_GT(MaxAbsDiff(StateOf(**untrained), expected), 100 * kReplayTolerance);
+  std::printf("replay: max |distributed - single process| = %.3g over %zu steps\n", diff,
+              lineage.size());
+  return restore;
+}
+
+void TrainToCompletion(int workers) {
+  Cluster cluster("complete" + std::to_string(workers));
+  cluster.StartCoordinator();
+  Job job;
+  job.min_workers = job.max_workers = workers;
+  StatusOr<std::string> id = cluster.Submit(job.Spec(cluster.dir() + "/ck"));
+  ASSERT_TRUE(id.ok()) << id.status();
+  for (int w = 0; w < workers; ++w) cluster.StartWorker("w" + std::to_string(w), {"--job", *id});
+  StatusOr<v1::JobStatus> st = cluster.WaitFor(*id, Ended, 120);
+  ASSERT_TRUE(st.ok()) << st.status();
+  ASSERT_EQ(st->state(), v1::JOB_SUCCEEDED) << st->message();
+  EXPECT_EQ(st->rounds_started(), 1);
+  EXPECT_EQ(st->global_step(), job.schedule().total_steps());
+  EXPECT_EQ(st->last_checkpoint().global_step(), job.schedule().total_steps());
+  for (int w = 0; w < workers; ++w) {
+    EXPECT_EQ(cluster.worker("w" + std::to_string(w))->Wait(30), 0) << "worker w" << w;
+  }
+  CheckResult(cluster, job, workers);
+  // Old checkpoints were released: keep_checkpoints (2) remain.
+  int files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(cluster.dir() + "/ck/" + *id)) {
+    files += e.path().extension() == ".nck";
+  }
+  EXPECT_EQ(files, 2);
+}
+
+TEST(ServiceTest, TwoWorkersTrainToCompletionAndMatchASingleProcess) { TrainToCompletion(2); }
+TEST(ServiceTest, ThreeWorkersTrainToCompletionAndMatchASingleProcess) { TrainToCompletion(3); }
+
+TEST(ServiceTest, KillNineOfAWorkerMidEpoch) {
+  Cluster cluster("killworker");
+  cluster.StartCoordinator();
+  Job job;
+  job.samples = 2000;  // 100 steps per epoch: time to kill mid-epoch
+  job.freeze_first_layer_epochs = 1;  // a stage change at the epoch boundary, after the kill
+  job.min_workers = 2;
+  job.max_workers = 3;
+  job.heartbeat_timeout = 3;
+  StatusOr<std::string> id = cluster.Submit(job.Spec(cluster.dir() + "/ck"));
+  ASSERT_TRUE(id.ok()) << id.status();
+  for (int w = 0; w < 3; ++w) cluster.StartWorker("w" + std::to_string(w), {"--job", *id});
+  StatusOr<v1::JobStatus> before = cluster.WaitFor(
+      *id,
+      [](const v1::JobStatus& s) {
+        return s.world_size() == 3 && s.global_step() >= 30 && s.last_checkpoint().global_step() >= 8;
+      },
+      120);
+  ASSERT_TRUE(before.ok()) << before.status();
+  std::string victim;
+  for (const v1::Member& m : before->members()) {
+    if (m.rank() == 1) victim = m.name();
+  }
+  ASSERT_FALSE(victim.empty());
+  cluster.worker(victim)->Signal(SIGKILL);
+  const int64_t killed_at = before->global_step();
+  const int64_t committed_before = before->last_checkpoint().global_step();
+  ASSERT_LT(killed_at % 100, 99);  // mid-epoch
+  EXPECT_EQ(cluster.worker(victim)->Wait(10), 128 + SIGKILL);
+
+  StatusOr<v1::JobStatus> st = cluster.WaitFor(*id, Ended, 150);
+  ASSERT_TRUE(st.ok()) << st.status();
+  ASSERT_EQ(st->state(), v1::JOB_SUCCEEDED) << st->message();
+  EXPECT_GE(st->rounds_started(), 2);
+  for (int w = 0; w < 3; ++w) {
+    const std::string name = "w" + std::to_string(w);
+    if (name != victim) {
+      EXPECT_EQ(cluster.worker(name)->Wait(30), 0) << name;
+    }
+  }
+  const auto restore = CheckResult(cluster, job, 2);
+  // The first round after the kill started from a committed checkpoint at or after the one
+  // committed before the kill.
+  auto after = restore.upper_bound(before->round());
+  ASSERT_NE(after, restore.end());
+  EXPECT_GE(after->second, committed_before);
+  EXPECT_LE(after->second, killed_at + job.checkpoint_every);
+}
+
+TEST(ServiceTest, KillNineOfTheCoordinatorThenRestartOnTheSameState) {
+  Cluster cluster("killcoordinator");
+  cluster.StartCoordinator();
+  Job job;
+  job.samples = 2000;
+  StatusOr<std::string> id = cluster.Submit(job.Spec(cluster.dir() + "/ck"));
+  ASSERT_TRUE(id.ok()) << id.status();
+  for (int w = 0; w < 2; ++w) cluster.StartWorker("w" + std::to_string(w), {"--job", *id});
+  StatusOr<v1::JobStatus> before = cluster.WaitFor(
+      *id, [](const v1::JobStatus& s) { return s.last_checkpoint().global_step() >= 16; }, 120);
+  ASSERT_TRUE(before.ok()) << before.status();
+  cluster.coordinator()->Signal(SIGKILL);
+  EXPECT_EQ(cluster.coordinator()->Wait(10), 128 + SIGKILL);
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));  // workers notice it is gone
+  cluster.StartCoordinator(/*reuse_port=*/true);
+
+  StatusOr<v1::JobStatus> st = cluster.WaitFor(*id, Ended, 150);
+  ASSERT_TRUE(st.ok()) << st.status();
+  ASSERT_EQ(st->state(), v1::JOB_SUCCEEDED) << st->message();
+  EXPECT_GE(st->rounds_started(), 2);  // rounds before the crash are in the journal too
+  for (int w = 0; w < 2; ++w) EXPECT_EQ(cluster.worker("w" + std::to_string(w))->Wait(30), 0);
+  const auto restore = CheckResult(cluster, job, 2);
+  auto after = restore.upper_bound(before->round());
+  ASSERT_NE(after, restore.end());
+  EXPECT_GE(after->second, before->last_checkpoint().global_step());
+}
+
+TEST(ServiceTest, SigtermMakesAWorkerLeaveAndTheJobContinues) {
+  Cluster cluster("sigterm");
+  cluster.StartCoordinator();
+  Job job;
+  job.samples = 2000;
+  job.min_workers = 1;
+  job.max_workers = 2;
+  StatusOr<std::string> id = cluster.Submit(job.Spec(cluster.dir() + "/ck"));
+  ASSERT_TRUE(id.ok()) << id.status();
+  for (int w = 0; w < 2; ++w) cluster.StartWorker("w" + std::to_string(w), {"--job", *id});
+  StatusOr<v1::JobStatus> before = cluster.WaitFor(
+      *id, [](const v1::JobStatus& s) { return s.world_size() == 2 && s.global_step() >= 20; }, 120);
+  ASSERT_TRUE(before.ok()) << before.status();
+  std::string leaver;
+  for (const v1::Member& m : before->members()) {
+    if (m.rank() == 1) leaver = m.name();
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  cluster.worker(leaver)->Signal(SIGTERM);
+  EXPECT_EQ(cluster.worker(leaver)->Wait(15), 0);  // finished its step, left, exited cleanly
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(10));
+  StatusOr<v1::JobStatus> st = cluster.WaitFor(*id, Ended, 150);
+  ASSERT_TRUE(st.ok()) << st.status();
+  ASSERT_EQ(st->state(), v1::JOB_SUCCEEDED) << st->message();
+  for (int w = 0; w < 2; ++w) {
+    const std::string name = "w" + std::to_string(w);
+    if (name != leaver) {
+      EXPECT_EQ(cluster.worker(name)->Wait(30), 0);
+    }
+  }
+  CheckResult(cluster, job, 1);
+}
+
+}  // namespace
+}  // namespace noctua
