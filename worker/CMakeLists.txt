@@ -11,7 +11,8 @@ if(NOCTUA_WITH_TORCH)
     default_models.cc
     worker.cc)
   target_link_libraries(noctua_worker
-    PUBLIC noctua_checkpoint noctua_config noctua_coordinator_client noctua_proto noctua_proto_convert
+    PUBLIC noctua_checkpoint noctua_train noctua_config noctua_coordinator_client noctua_proto
+           noctua_proto_convert
            ${TORCH_LIBRARIES} gRPC::grpc++)
   target_include_directories(noctua_worker SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
   # The c10d Gloo declarations are guarded by USE_C10D_GLOO (libtorch was built with it).

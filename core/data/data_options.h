@@ -125,7 +125,7 @@ struct SgbmOptions {
 // Batching and threads of the training loader (core/data/loader.h).
 struct LoaderOptions {
   int batch_size = 2;        // pairs per batch
-  int workers = 2;           // decoding / disparity threads
+  int workers = 2;           // decoding / disparity threads; 0: on the consumer's thread
   int prefetch_batches = 4;  // batches ready or in flight ahead of the consumer
   bool shuffle = true;       // reshuffle the sample order every epoch (seeded)
   bool drop_last = false;    // drop a final partial batch
@@ -135,7 +135,7 @@ struct LoaderOptions {
 
   Status Validate() const {
     if (batch_size < 1) return InvalidArgumentError("data.loader.batch_size: must be >= 1");
-    if (workers < 1) return InvalidArgumentError("data.loader.workers: must be >= 1");
+    if (workers < 0) return InvalidArgumentError("data.loader.workers: must be >= 0");
     if (prefetch_batches < 1) {
       return InvalidArgumentError("data.loader.prefetch_batches: must be >= 1");
     }
@@ -143,7 +143,7 @@ struct LoaderOptions {
   }
   void VisitFields(FieldVisitor& v) {
     v.Field("batch_size", batch_size, "pairs per batch");
-    v.Field("workers", workers, "worker threads (decode + disparity)");
+    v.Field("workers", workers, "worker threads (decode + disparity); 0: on the caller's thread");
     v.Field("prefetch_batches", prefetch_batches, "batches prepared ahead of the consumer");
     v.Field("shuffle", shuffle, "reshuffle every epoch");
     v.Field("drop_last", drop_last, "drop the last partial batch");

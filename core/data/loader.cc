@@ -66,6 +66,13 @@ class PairLoader::Impl {
   StatusOr<std::optional<PairBatch>> Next() {
     std::unique_lock<std::mutex> lock(mu_);
     if (next_consume_ >= num_batches_) return std::optional<PairBatch>();
+    if (workers_.empty()) {  // workers = 0: build on the caller's thread
+      const int64_t batch = next_consume_++;
+      std::vector<size_t> indices = BatchIndicesLocked(batch);
+      lock.unlock();
+      NOCTUA_ASSIGN_OR_RETURN(PairBatch b, Read(indices));
+      return std::optional<PairBatch>(std::move(b));
+    }
     ready_cv_.wait(lock, [this] { return ready_.count(next_consume_) > 0; });
     auto node = ready_.extract(next_consume_);
     ++next_consume_;
@@ -73,6 +80,21 @@ class PairLoader::Impl {
     work_cv_.notify_all();
     if (!node.mapped().ok()) return node.mapped().status();
     return std::optional<PairBatch>(std::move(node.mapped()).value());
+  }
+
+  // Builds the batch of samples_[indices] on the calling thread. Safe to call concurrently.
+  StatusOr<PairBatch> Read(const std::vector<size_t>& indices) {
+    for (size_t i : indices) {
+      if (i >= samples_.size()) {
+        return OutOfRangeError(fmt::format("loader: sample index {} of {} samples", i,
+                                           samples_.size()));
+      }
+    }
+    try {
+      return Build(indices);
+    } catch (const std::exception& e) {  // torch allocation errors must not escape
+      return InternalError(fmt::format("loader: {}", e.what()));
+    }
   }
 
   int64_t num_batches() const { return num_batches_; }
@@ -89,6 +111,12 @@ class PairLoader::Impl {
     ready_.clear();
   }
 
+  std::vector<size_t> BatchIndicesLocked(int64_t batch) const {
+    const size_t begin = static_cast<size_t>(batch) * options_.batch_size;
+    const size_t end = std::min(samples_.size(), begin + options_.batch_size);
+    return std::vector<size_t>(order_.begin() + begin, order_.begin() + end);
+  }
+
   void WorkLoop() {
     std::unique_lock<std::mutex> lock(mu_);
     while (true) {
@@ -99,16 +127,10 @@ class PairLoader::Impl {
       if (stop_) return;
       const int64_t batch = next_build_++;
       const int64_t generation = generation_;
-      const size_t begin = static_cast<size_t>(batch) * options_.batch_size;
-      const size_t end = std::min(samples_.size(), begin + options_.batch_size);
-      std::vector<size_t> indices(order_.begin() + begin, order_.begin() + end);
+      std::vector<size_t> indices = BatchIndicesLocked(batch);
       lock.unlock();
-      StatusOr<PairBatch> result = InternalError("loader: batch not built");
-      try {
-        result = Build(indices);
-      } catch (const std::exception& e) {  // torch allocation errors must not escape a thread
-        result = InternalError(fmt::format("loader: batch {}: {}", batch, e.what()));
-      }
+      StatusOr<PairBatch> result = Read(indices);
+      if (!result.ok()) result = result.status().WithContext(fmt::format("loader: batch {}", batch));
       lock.lock();
       if (generation == generation_) {
         ready_.emplace(batch, std::move(result));
@@ -249,6 +271,9 @@ PairLoader::PairLoader(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 PairLoader::~PairLoader() = default;
 void PairLoader::StartEpoch(int64_t epoch) { impl_->StartEpoch(epoch); }
 StatusOr<std::optional<PairBatch>> PairLoader::Next() { return impl_->Next(); }
+StatusOr<PairBatch> PairLoader::Read(const std::vector<size_t>& indices) {
+  return impl_->Read(indices);
+}
 int64_t PairLoader::batches_per_epoch() const { return impl_->num_batches(); }
 size_t PairLoader::num_samples() const { return impl_->num_samples(); }
 int64_t PairLoader::cache_hits() const { return impl_->hits.load(); }

@@ -68,6 +68,13 @@ class PairLoader {
   // the epoch can be restarted afterwards.
   StatusOr<std::optional<PairBatch>> Next();
 
+  // The batch of the given samples (indices into the `samples` given to Create, in this
+  // order), built on the calling thread; for random access (data-parallel workers read the
+  // pairs their shard names). OUT_OF_RANGE for an index past the end. Safe to call from any
+  // thread, alongside Next. With LoaderOptions::workers = 0 no background thread runs and
+  // Next builds each batch on the caller's thread too.
+  StatusOr<PairBatch> Read(const std::vector<size_t>& indices);
+
   int64_t batches_per_epoch() const;
   size_t num_samples() const;
   // Disparity cache hits and misses so far (both zero without a cache directory).

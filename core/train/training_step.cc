@@ -85,7 +85,8 @@ void StageTrainer::Step(double gradient_scale) {
   optimizer_->step();
 }
 
-StatusOr<StepLosses> StageTrainer::ForwardBackward(const PairBatch& batch, bool pose_enabled) {
+StatusOr<StepLosses> StageTrainer::ForwardBackward(const PairBatch& batch, bool pose_enabled,
+                                                   double loss_scale) {
   const at::Device dev = bundle_->device;
   const LossSet& L = info_.losses;
   const bool features = L.pose || L.keypoint;
@@ -163,7 +164,7 @@ StatusOr<StepLosses> StageTrainer::ForwardBackward(const PairBatch& batch, bool 
                                      out.total));
   }
   if (any && total.requires_grad()) {
-    total.backward();
+    (loss_scale == 1.0 ? total : total * loss_scale).backward();
     out.has_gradient = true;
   }
   return out;

@@ -36,8 +36,11 @@ class StageTrainer {
                                                         const NoctuaConfig& config);
 
   // Losses of `batch` (CPU tensors, moved to the bundle's device here) and their backward
-  // pass, added to the parameters' gradients. `pose_enabled` false: the keypoint-only warm-up.
-  StatusOr<StepLosses> ForwardBackward(const PairBatch& batch, bool pose_enabled);
+  // pass: the gradient of loss_scale * total is added to the parameters' gradients (a
+  // data-parallel worker passes its micro-batch's share of the global batch). The returned
+  // losses are unscaled. `pose_enabled` false: the keypoint-only warm-up.
+  StatusOr<StepLosses> ForwardBackward(const PairBatch& batch, bool pose_enabled,
+                                       double loss_scale = 1.0);
   // Scales the accumulated gradients (1 / micro-batches), clips their norm and steps Adam.
   void Step(double gradient_scale = 1.0);
   void ZeroGrad();

@@ -18,6 +18,15 @@ if(NOCTUA_WITH_TORCH)
   target_compile_definitions(dist_service_test PRIVATE NOCTUA_BIN_DIR="$<TARGET_FILE_DIR:noctua-worker>")
   add_dependencies(dist_service_test noctua-coordinator noctua-worker)
 
+  # The joint TransNet + FeatNet model trained by two worker processes (tiny rendered data).
+  noctua_add_test(dist_joint_test
+    SOURCES joint_service_test.cc service_harness.cc
+            ${PROJECT_SOURCE_DIR}/tests/support/tiny_dataset.cc
+    LIBS noctua_worker noctua_coordinator noctua_train noctua_synth nlohmann_json::nlohmann_json
+    TIMEOUT 600)
+  target_compile_definitions(dist_joint_test PRIVATE NOCTUA_BIN_DIR="$<TARGET_FILE_DIR:noctua-worker>")
+  add_dependencies(dist_joint_test noctua-coordinator noctua-worker)
+
   noctua_add_test(dist_client_test
     SOURCES client_test.cc service_harness.cc
     LIBS noctua_worker noctua_coordinator nlohmann_json::nlohmann_json

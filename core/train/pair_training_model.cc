@@ -1,0 +1,255 @@
+#include "core/train/pair_training_model.h"
+
+#include <map>
+#include <optional>
+#include <vector>
+
+#include <ATen/ATen.h>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <torch/nn/module.h>
+
+#include "core/data/loader.h"
+#include "core/data/manifest.h"
+#include "core/data/sha256.h"
+#include "core/data/utias_layout.h"
+#include "core/train/checkpoint.h"
+#include "core/train/model_bundle.h"
+#include "core/train/module_state.h"
+#include "core/train/training_step.h"
+#include "core/util/files.h"
+#include "core/util/json_fields.h"
+
+namespace noctua {
+namespace {
+
+// The losses a stage reports, in a fixed order (LossNames must not change between calls).
+std::vector<std::string> StageLossNames(const TrainingStage& stage) {
+  std::vector<std::string> names;
+  const LossSet& l = stage.losses;
+  if (l.style) names.push_back("style");
+  if (l.content) names.push_back("content");
+  if (l.surf) names.push_back("surf");
+  if (l.keypoint) names.push_back("keypoint");
+  if (l.pose) names.push_back("pose");
+  names.push_back("total");
+  names.push_back("usable");  // fraction of the micro-batch's pairs with enough inliers
+  return names;
+}
+
+class PairTrainingModel final : public DataParallelModel {
+ public:
+  PairTrainingModel(Method method, int stage, NoctuaConfig config, ModelBundle bundle,
+                    std::unique_ptr<PairLoader> reader, std::string manifest_hash)
+      : method_(method),
+        stage_(stage),
+        config_(std::move(config)),
+        bundle_(std::move(bundle)),
+        reader_(std::move(reader)),
+        manifest_hash_(std::move(manifest_hash)),
+        config_json_(WriteJsonFields(config_)) {}
+
+  Status Init() {
+    NOCTUA_ASSIGN_OR_RETURN(trainer_, StageTrainer::Create(&bundle_, stage_, config_));
+    loss_names_ = StageLossNames(trainer_->stage_info());
+    return Status::Ok();
+  }
+
+  std::vector<at::Tensor> parameters() override { return trainer_->parameters(); }
+
+  std::vector<at::Tensor> buffers() override {
+    std::vector<at::Tensor> out;
+    auto add = [&out](const torch::nn::Module* m) {
+      if (m == nullptr) return;
+      for (const at::Tensor& b : m->buffers()) out.push_back(b);
+    };
+    if (bundle_.transnet) add(bundle_.transnet.get());
+    if (bundle_.colourspace) add(bundle_.colourspace.get());
+    if (bundle_.featnet) add(bundle_.featnet.get());
+    return out;
+  }
+
+  std::vector<std::string> LossNames() const override { return loss_names_; }
+
+  Status BeginEpoch(int64_t epoch) override {
+    pose_enabled_ = epoch >= config_.train.keypoint_only_epochs;
+    return Status::Ok();
+  }
+
+  StatusOr<std::map<std::string, double>> ForwardBackward(const std::vector<int64_t>& ids,
+                                                          double loss_scale) override {
+    if (ids.empty()) return InvalidArgumentError("ForwardBackward: an empty micro-batch");
+    std::vector<size_t> indices;
+    indices.reserve(ids.size());
+    for (int64_t id : ids) {
+      if (id < 0 || static_cast<size_t>(id) >= reader_->num_samples()) {
+        return OutOfRangeError(fmt::format(
+            "sample id {}: the manifest's train split has {} pairs (job num_samples too large?)",
+            id, reader_->num_samples()));
+      }
+      indices.push_back(static_cast<size_t>(id));
+    }
+    NOCTUA_ASSIGN_OR_RETURN(PairBatch batch, reader_->Read(indices));
+    NOCTUA_ASSIGN_OR_RETURN(StepLosses l,
+                            trainer_->ForwardBackward(batch, pose_enabled_, loss_scale));
+    std::map<std::string, double> out;
+    for (const std::string& name : loss_names_) out[name] = 0.0;
+    for (const auto& [k, v] : l.terms) out[k] = v;
+    out["total"] = l.total;
+    out["usable"] = l.pairs > 0 ? static_cast<double>(l.usable_pairs) / l.pairs : 0.0;
+    return out;
+  }
+
+  Status OptimizerStep() override {
+    try {
+      trainer_->Step();
+    } catch (const std::exception& e) {
+      return InternalError(fmt::format("optimiser step: {}", e.what()));
+    }
+    return Status::Ok();
+  }
+
+  void ZeroGrad() override { trainer_->ZeroGrad(); }
+
+  Status Save(const std::string& path, int64_t epoch, int64_t global_step) override {
+    Checkpoint ck;
+    ck.meta.method = std::string(MethodName(method_));
+    ck.meta.stage = stage_;
+    ck.meta.epoch = epoch;
+    ck.meta.step = global_step;
+    ck.meta.config_json = config_json_;
+    ck.meta.manifest_hash = manifest_hash_;
+    ck.meta.note = fmt::format("noctua-worker; vgg16: {}", bundle_.vgg.Describe());
+    SaveBundle(bundle_, &ck);
+    SaveAdamState(trainer_->optimizer(), "adam", &ck);
+    return WriteCheckpoint(path, ck);
+  }
+
+  Status Load(const std::string& path, int64_t* epoch, int64_t* global_step) override {
+    NOCTUA_ASSIGN_OR_RETURN(Checkpoint ck, ReadCheckpoint(path));
+    if (ck.meta.method != MethodName(method_) || ck.meta.stage != stage_) {
+      return InvalidArgumentError(fmt::format("{}: a {} stage {} checkpoint, not {} stage {}",
+                                              path, ck.meta.method, ck.meta.stage,
+                                              MethodName(method_), stage_));
+    }
+    if (ck.meta.manifest_hash != manifest_hash_) {
+      return InvalidArgumentError(fmt::format("{}: trained on another manifest", path));
+    }
+    NOCTUA_RETURN_IF_ERROR(LoadBundle(ck, &bundle_).WithContext(path));
+    NOCTUA_RETURN_IF_ERROR(LoadAdamState("adam", ck, &trainer_->optimizer()).WithContext(path));
+    *epoch = ck.meta.epoch;
+    *global_step = ck.meta.step;
+    return Status::Ok();
+  }
+
+ private:
+  const Method method_;
+  const int stage_;
+  const NoctuaConfig config_;
+  ModelBundle bundle_;
+  std::unique_ptr<PairLoader> reader_;
+  const std::string manifest_hash_;
+  const std::string config_json_;
+  std::unique_ptr<StageTrainer> trainer_;
+  std::vector<std::string> loss_names_;
+  bool pose_enabled_ = true;
+};
+
+}  // namespace
+
+Status ParsePairTrainingModelOptions(const std::string& text, PairTrainingModelOptions* options) {
+  if (text.empty()) return Status::Ok();
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+  } catch (const std::exception& e) {
+    return InvalidArgumentError(fmt::format("model_options: not JSON: {}", e.what()));
+  }
+  if (!j.is_object()) return InvalidArgumentError("model_options: must be a JSON object");
+  for (const auto& [key, value] : j.items()) {
+    if (key == "stage") {
+      if (!value.is_number_integer()) {
+        return InvalidArgumentError("model_options.stage: must be an integer");
+      }
+      options->stage = value.get<int>();
+      continue;
+    }
+    std::string* field = key == "manifest"             ? &options->manifest
+                         : key == "pretrained_featnet" ? &options->pretrained_featnet
+                         : key == "init_checkpoint"    ? &options->init_checkpoint
+                                                       : nullptr;
+    if (field == nullptr) {
+      return InvalidArgumentError(fmt::format(
+          "model_options.{}: unknown (known: manifest, pretrained_featnet, init_checkpoint, "
+          "stage)",
+          key));
+    }
+    if (!value.is_string()) {
+      return InvalidArgumentError(fmt::format("model_options.{}: must be a string", key));
+    }
+    *field = value.get<std::string>();
+  }
+  return Status::Ok();
+}
+
+StatusOr<std::unique_ptr<DataParallelModel>> CreatePairTrainingModel(
+    Method method, const NoctuaConfig& config_in, const PairTrainingModelOptions& opt) {
+  const MethodInfo& info = GetMethodInfo(method);
+  if (!info.trained()) {
+    return InvalidArgumentError(fmt::format("method {} has nothing to train", info.name));
+  }
+  if (opt.stage < 0 || opt.stage >= info.num_stages) {
+    return InvalidArgumentError(fmt::format("model_options.stage: {} has stages 0..{} (got {})",
+                                            info.name, info.num_stages - 1, opt.stage));
+  }
+  const bool needs_featnet = info.needs_pretrained_featnet;
+  if (needs_featnet && opt.pretrained_featnet.empty() && opt.init_checkpoint.empty()) {
+    return InvalidArgumentError(fmt::format(
+        "model_options.pretrained_featnet: method {} trains in front of a pretrained FeatNet",
+        info.name));
+  }
+  if (opt.stage > 0 && opt.init_checkpoint.empty()) {
+    return InvalidArgumentError(fmt::format(
+        "model_options.init_checkpoint: stage {} of {} starts from the previous stage's "
+        "checkpoint",
+        opt.stage, info.name));
+  }
+  NoctuaConfig config = config_in;
+  config.data.loader.workers = 0;  // random access on the worker's thread
+  NOCTUA_RETURN_IF_ERROR(config.Validate());
+
+  at::Device device = at::kCPU;
+  try {
+    device = at::Device(opt.device);
+  } catch (const std::exception&) {
+    return InvalidArgumentError(fmt::format("device {}: not a device (cpu, cuda:N)", opt.device));
+  }
+
+  const std::string manifest_path =
+      opt.manifest.empty() ? opt.data_dir + "/manifest.txt" : opt.manifest;
+  NOCTUA_ASSIGN_OR_RETURN(std::string manifest_text, ReadFileToString(manifest_path));
+  NOCTUA_ASSIGN_OR_RETURN(Manifest manifest, ParseManifest(manifest_text, manifest_path));
+  NOCTUA_ASSIGN_OR_RETURN(UtiasDataset dataset, ReadUtiasDataset(opt.data_dir));
+  NOCTUA_RETURN_IF_ERROR(CheckManifestMatches(manifest, dataset));
+  NOCTUA_ASSIGN_OR_RETURN(
+      std::unique_ptr<PairLoader> reader,
+      PairLoader::Create(dataset, manifest.train, config.data.loader, config.data.sgbm));
+
+  NOCTUA_ASSIGN_OR_RETURN(ModelBundle bundle,
+                          CreateModelBundle(method, config, device, /*for_training=*/true,
+                                            static_cast<uint64_t>(opt.seed)));
+  if (!opt.pretrained_featnet.empty()) {
+    NOCTUA_RETURN_IF_ERROR(LoadPretrainedFeatNet(opt.pretrained_featnet, &bundle));
+  }
+  if (!opt.init_checkpoint.empty()) {
+    NOCTUA_ASSIGN_OR_RETURN(Checkpoint ck, ReadCheckpoint(opt.init_checkpoint));
+    NOCTUA_RETURN_IF_ERROR(LoadBundle(ck, &bundle).WithContext(opt.init_checkpoint));
+  }
+  auto model = std::make_unique<PairTrainingModel>(method, opt.stage, std::move(config),
+                                                   std::move(bundle), std::move(reader),
+                                                   Sha256Hex(manifest_text));
+  NOCTUA_RETURN_IF_ERROR(model->Init());
+  return std::unique_ptr<DataParallelModel>(std::move(model));
+}
+
+}  // namespace noctua

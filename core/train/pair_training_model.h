@@ -1,0 +1,48 @@
+// PairTrainingModel: one training stage of a learned method of Table 1 as a
+// DataParallelModel, so that noctua-worker trains the same networks, losses and optimiser as
+// `noctua train --local` (StageTrainer), on the pairs its shard names.
+//
+// Sample ids are indices into the manifest's train split (0 .. train.size() - 1); a job's
+// num_samples must not exceed it. Pairs are read on demand (PairLoader::Read) with the SGBM
+// disparity cache of data.loader.disparity_cache. A two-stage method (transnet-after-featnet)
+// trains one stage per job: stage 1 starts from the stage-0 job's checkpoint (init_checkpoint).
+//
+// Every step takes an optimiser step, even when no pair of the global batch had enough
+// ground-truth inliers (the ranks cannot know without another collective, and all must step
+// alike); the local harness skips such steps instead.
+// Thread-safety: as DataParallelModel (one driving thread).
+#ifndef NOCTUA_CORE_TRAIN_PAIR_TRAINING_MODEL_H_
+#define NOCTUA_CORE_TRAIN_PAIR_TRAINING_MODEL_H_
+
+#include <memory>
+#include <string>
+
+#include "core/config/config.h"
+#include "core/models/method_registry.h"
+#include "core/train/train_step.h"
+#include "core/util/status.h"
+
+namespace noctua {
+
+struct PairTrainingModelOptions {
+  std::string data_dir;            // a UTIAS-layout dataset
+  std::string manifest;            // its manifest; empty: <data_dir>/manifest.txt
+  std::string pretrained_featnet;  // a featnet checkpoint (transnet and colourspace rows)
+  std::string init_checkpoint;     // start the networks from this checkpoint (e.g. stage 0)
+  int stage = 0;                   // which stage of the method this job trains
+  std::string device = "cpu";
+  int64_t seed = 0;                // network initialisation (the same on every rank)
+};
+
+// Parses a JobSpec's model_options text: a JSON object with any of "manifest",
+// "pretrained_featnet", "init_checkpoint", "stage" (unknown keys are INVALID_ARGUMENT).
+Status ParsePairTrainingModelOptions(const std::string& json, PairTrainingModelOptions* options);
+
+// INVALID_ARGUMENT for a method with nothing to train, a stage it lacks, a missing pretrained
+// FeatNet; the data, manifest and checkpoint errors of their readers.
+StatusOr<std::unique_ptr<DataParallelModel>> CreatePairTrainingModel(
+    Method method, const NoctuaConfig& config, const PairTrainingModelOptions& options);
+
+}  // namespace noctua
+
+#endif  // NOCTUA_CORE_TRAIN_PAIR_TRAINING_MODEL_H_

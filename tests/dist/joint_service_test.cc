@@ -1,0 +1,166 @@
+// The real model through the distributed service: two noctua-worker processes train the
+// joint TransNet + FeatNet model (method "joint") on a tiny rendered dataset. Both ranks must
+// end with identical parameters, equal to a single-process replay that computes each rank's
+// gradient from the same micro-batches (loss scaled by its share of the global batch), sums
+// them in rank order and takes the same Adam step. The replay uses PairTrainingModel
+// directly, so the check covers what the service adds: sharding, data reading by sample id,
+// all-reduce, broadcast and checkpoints.
+#include <filesystem>
+#include <memory>
+
+#include <ATen/ATen.h>
+#include <ATen/Parallel.h>
+#include <gtest/gtest.h>
+#include <torch/utils.h>
+
+#include "core/train/pair_training_model.h"
+#include "core/util/json_fields.h"
+#include "tests/dist/service_harness.h"
+#include "tests/support/tiny_dataset.h"
+
+namespace noctua {
+namespace {
+
+constexpr int64_t kSamples = 8, kBatch = 4, kSeed = 23;
+
+NoctuaConfig JobConfig() {
+  NoctuaConfig c = testing::GetTinyDataset().config;
+  c.train.epochs = 1;
+  c.train.batch_size = kBatch;
+  c.train.seed = kSeed;
+  c.train.learning_rate = 1e-3;
+  c.train.outlier_tolerance = 1000.0;  // tiny images: few keypoints; keep every pair usable
+  c.train.min_inliers = 3;
+  c.train.keypoint_only_epochs = 0;
+  return c;
+}
+
+std::unique_ptr<DataParallelModel> MakeModel(const NoctuaConfig& config) {
+  PairTrainingModelOptions o;
+  o.data_dir = testing::GetTinyDataset().root;
+  o.manifest = testing::GetTinyDataset().manifest;
+  o.seed = kSeed;
+  StatusOr<std::unique_ptr<DataParallelModel>> m =
+      CreatePairTrainingModel(Method::kJoint, config, o);
+  EXPECT_TRUE(m.ok()) << m.status();
+  return m.ok() ? std::move(m).value() : nullptr;
+}
+
+std::vector<at::Tensor> Params(DataParallelModel& m) {
+  std::vector<at::Tensor> out;
+  for (const at::Tensor& p : m.parameters()) out.push_back(p.detach().clone());
+  return out;
+}
+
+double MaxDiff(const std::vector<at::Tensor>& a, const std::vector<at::Tensor>& b) {
+  EXPECT_EQ(a.size(), b.size());
+  double d = 0;
+  for (size_t i = 0; i < a.size() && i < b.size(); ++i) {
+    d = std::max(d, (a[i] - b[i]).abs().max().item<double>());
+  }
+  return d;
+}
+
+TEST(JointServiceTest, TwoWorkersTrainTheJointModelAndMatchASingleProcess) {
+  at::set_num_threads(1);  // the workers run with --threads 1: same kernels, same sums
+  const testing::TinyDataset& data = testing::GetTinyDataset();
+  const NoctuaConfig config = JobConfig();
+
+  Cluster cluster("joint2");
+  cluster.StartCoordinator();
+  v1::JobSpec spec;
+  spec.set_name("joint-service-test");
+  spec.set_model("joint");
+  spec.set_model_options("{\"manifest\": \"" + data.manifest + "\"}");
+  spec.set_data_path(data.root);
+  spec.set_num_samples(kSamples);
+  spec.set_config_json(WriteJsonFields(config));
+  spec.set_micro_batch_size(1);
+  spec.set_min_workers(2);
+  spec.set_max_workers(2);
+  spec.set_checkpoint_dir(cluster.dir() + "/ck");
+  spec.set_checkpoint_every_steps(1);
+  spec.set_rendezvous_grace_s(0.5);
+  spec.set_collective_timeout_s(120);
+  StatusOr<std::string> id = cluster.Submit(spec);
+  ASSERT_TRUE(id.ok()) << id.status();
+  cluster.StartWorker("w0", {"--job", *id});
+  cluster.StartWorker("w1", {"--job", *id});
+  StatusOr<v1::JobStatus> st = cluster.WaitFor(
+      *id,
+      [](const v1::JobStatus& s) {
+        return s.state() == v1::JOB_SUCCEEDED || s.state() == v1::JOB_FAILED ||
+               s.state() == v1::JOB_CANCELLED;
+      },
+      400);
+  ASSERT_TRUE(st.ok()) << st.status();
+  ASSERT_EQ(st->state(), v1::JOB_SUCCEEDED) << st->message();
+  const TrainSchedule schedule{kSamples, kBatch, 1};
+  ASSERT_EQ(st->global_step(), schedule.total_steps());
+  EXPECT_EQ(cluster.worker("w0")->Wait(60), 0);
+  EXPECT_EQ(cluster.worker("w1")->Wait(60), 0);
+
+  // Every rank's final parameters.
+  std::vector<std::vector<at::Tensor>> ranks;
+  for (int r = 0; r < 2; ++r) {
+    std::unique_ptr<DataParallelModel> m = MakeModel(config);
+    ASSERT_NE(m, nullptr);
+    int64_t epoch = 0, step = 0;
+    const std::string path = cluster.final_state_dir() + "/rank-" + std::to_string(r) + ".nck";
+    Status s = m->Load(path, &epoch, &step);
+    ASSERT_TRUE(s.ok()) << s;
+    ranks.push_back(Params(*m));
+  }
+  EXPECT_EQ(MaxDiff(ranks[0], ranks[1]), 0.0) << "the ranks' parameters differ";
+
+  // The replay: each step's gradient = sum over ranks of that rank's accumulated micro-batch
+  // gradients, in rank order (what a 2-rank all-reduce sums).
+  std::map<int64_t, int64_t> restore;
+  const auto lineage = CommittedLineage(ReadSampleLogs(cluster.sample_logs()), schedule,
+                                        /*checkpoint_every=*/1, &restore);
+  ASSERT_EQ(static_cast<int64_t>(lineage.size()), schedule.total_steps());
+  std::unique_ptr<DataParallelModel> replay = MakeModel(config);
+  ASSERT_NE(replay, nullptr);
+  const std::vector<at::Tensor> initial = Params(*replay);
+  ASSERT_TRUE(replay->BeginEpoch(0).ok());
+  std::vector<at::Tensor> params = replay->parameters();
+  for (const auto& [global_step, step] : lineage) {
+    ASSERT_EQ(step.world, 2);
+    std::vector<at::Tensor> sum;
+    for (const auto& rank_micro : step.micro) {
+      replay->ZeroGrad();
+      for (const std::vector<int64_t>& ids : rank_micro) {
+        auto l = replay->ForwardBackward(
+            ids, static_cast<double>(ids.size()) / static_cast<double>(step.count));
+        ASSERT_TRUE(l.ok()) << l.status();
+      }
+      for (size_t i = 0; i < params.size(); ++i) {
+        at::Tensor g = params[i].grad().defined() ? params[i].grad().clone()
+                                                  : at::zeros_like(params[i]);
+        if (sum.size() <= i) {
+          sum.push_back(g);
+        } else {
+          sum[i] = sum[i] + g;
+        }
+      }
+    }
+    {
+      torch::NoGradGuard no_grad;
+      for (size_t i = 0; i < params.size(); ++i) {
+        if (!params[i].grad().defined()) params[i].mutable_grad() = at::zeros_like(params[i]);
+        params[i].mutable_grad().copy_(sum[i]);
+      }
+    }
+    ASSERT_TRUE(replay->OptimizerStep().ok());
+  }
+  const std::vector<at::Tensor> expected = Params(*replay);
+  const double diff = MaxDiff(ranks[0], expected);
+  const double moved = MaxDiff(initial, expected);
+  std::printf("joint replay: max |distributed - single process| = %.3g, training moved %.3g\n",
+              diff, moved);
+  EXPECT_LT(diff, 1e-5);
+  EXPECT_GT(moved, 1e-4);  // two Adam steps at lr 1e-3 moved the parameters
+}
+
+}  // namespace
+}  // namespace noctua
