@@ -9,9 +9,10 @@ if(NOCTUA_WITH_TORCH)
 endif()
 
 # `noctua localize` and RemoteLocalizer, the Localizer over the LocalizePair RPC (issue 6).
-add_library(noctua_remote_localizer remote_localizer.cc)
+add_library(noctua_remote_localizer remote_localizer.cc rpc_flags.cc)
 target_link_libraries(noctua_remote_localizer
-  PUBLIC noctua_localization_convert noctua_proto gRPC::grpc++ PRIVATE fmt::fmt)
+  PUBLIC noctua_localization_convert noctua_proto gRPC::grpc++ CLI11::CLI11
+  PRIVATE fmt::fmt)
 noctua_target_warnings(noctua_remote_localizer)
 if(TARGET noctua_localize)
   target_sources(noctua PRIVATE localize_command.cc)

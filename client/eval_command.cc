@@ -7,6 +7,10 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#ifdef NOCTUA_HAVE_LOCALIZE_COMMAND
+#include "client/remote_localizer.h"
+#include "client/rpc_flags.h"
+#endif
 #include "core/data/manifest.h"
 #include "core/data/utias_layout.h"
 #include "core/localize/evaluation.h"
@@ -27,7 +31,40 @@ struct EvalFlags {
   std::string device = "cpu";
   bool by_darkness = true;
   EvalOptions options;
+#ifdef NOCTUA_HAVE_LOCALIZE_COMMAND
+  RpcFlags rpc;  // --server: evaluate the method a noctua-localizer serves, through the RPC
+#endif
 };
+
+StatusOr<std::string> CheckpointFor(const MethodInfo& info, const EvalFlags& f,
+                                    int learned_methods);
+
+// The localizer that evaluates `info`: a RemoteLocalizer with --server (which must serve
+// that method), else one built here from its checkpoint.
+StatusOr<std::unique_ptr<Localizer>> MakeLocalizer(const MethodInfo& info, const EvalFlags& f,
+                                                   const NoctuaConfig& config,
+                                                   int learned_methods) {
+#ifdef NOCTUA_HAVE_LOCALIZE_COMMAND
+  if (!f.rpc.server.empty()) {
+    RemoteLocalizerOptions options;
+    NOCTUA_ASSIGN_OR_RETURN(options.rpc, ToRpcClientOptions(f.rpc));
+    options.wait_for_serving_s = f.rpc.wait_s;
+    NOCTUA_ASSIGN_OR_RETURN(std::unique_ptr<RemoteLocalizer> remote,
+                            RemoteLocalizer::Connect(options));
+    if (remote->method() != info.name) {
+      return InvalidArgumentError(fmt::format("--server {} serves {}, not {} (--method)",
+                                              f.rpc.server, remote->method(), info.name));
+    }
+    return std::unique_ptr<Localizer>(std::move(remote));
+  }
+#endif
+  NOCTUA_ASSIGN_OR_RETURN(std::string ck, CheckpointFor(info, f, learned_methods));
+  LocalizerSpec spec;
+  spec.method = std::string(info.name);
+  spec.checkpoint = ck;
+  spec.device = f.device;
+  return CreateLocalizer(spec, config);
+}
 
 // The checkpoint for `method`, from --checkpoint method=path, a lone --checkpoint path, or
 // --checkpoint-dir. Empty for classical methods.
@@ -68,17 +105,17 @@ int RunEval(const CommonFlags& common, const EvalFlags& f) {
   }
   int learned = 0;
   for (Method m : *methods) learned += GetMethodInfo(m).trained() ? 1 : 0;
+#ifdef NOCTUA_HAVE_LOCALIZE_COMMAND
+  if (!f.rpc.server.empty() && methods->size() != 1) {
+    return ReportFatal("noctua eval", InvalidArgumentError(
+        "--method: with --server, name the one method the server serves"));
+  }
+#endif
 
   std::vector<MethodEvaluation> results;
   for (Method m : *methods) {
     const MethodInfo& info = GetMethodInfo(m);
-    StatusOr<std::string> ck = CheckpointFor(info, f, learned);
-    if (!ck.ok()) return ReportFatal("noctua eval", ck.status());
-    LocalizerSpec spec;
-    spec.method = std::string(info.name);
-    spec.checkpoint = *ck;
-    spec.device = f.device;
-    StatusOr<std::unique_ptr<Localizer>> loc = CreateLocalizer(spec, *config);
+    StatusOr<std::unique_ptr<Localizer>> loc = MakeLocalizer(info, f, *config, learned);
     if (!loc.ok()) return ReportFatal("noctua eval", loc.status());
     spdlog::info("evaluating {} ({}) on {} test pairs", info.name, (*loc)->model_version(),
                  f.options.max_pairs > 0
@@ -126,6 +163,10 @@ void AddEvalCommand(CLI::App* app, const CommonFlags* common, std::function<int(
   cmd->add_option("--max-pairs", f->options.max_pairs, "Evaluate at most this many pairs (0: all)")
       ->capture_default_str();
   cmd->add_flag("--no-darkness{false}", f->by_darkness, "Omit the rows split by darkness");
+#ifdef NOCTUA_HAVE_LOCALIZE_COMMAND
+  AddRpcFlags(cmd, "HOST:PORT of a noctua-localizer: evaluate its method through LocalizePair",
+              &f->rpc);
+#endif
   cmd->callback([common, f, run] { *run = [common, f] { return RunEval(*common, *f); }; });
 }
 

@@ -30,7 +30,7 @@ struct ConnectionFlags {
 
 struct SubmitFlags {
   std::string spec_file;
-  std::string name, model = "toy-regression", data, checkpoint_dir, model_options;
+  std::string name, model = "joint", data, checkpoint_dir, model_options;
   int64_t samples = 0;
   int min_workers = 1, max_workers = 0, micro_batch = 0, checkpoint_every = 0;
   double heartbeat_timeout = 0, rendezvous_grace = 0, collective_timeout = 0, max_wait = 0;
@@ -282,7 +282,8 @@ void AddJobCommand(CLI::App* app, const CommonFlags* common, std::function<int()
   SubmitFlags& sf = f->submit;
   submit->add_option("--spec", sf.spec_file, "JobSpec as JSON (proto field names); flags override it");
   submit->add_option("--name", sf.name, "Label for listings");
-  submit->add_option("--model", sf.model, "Worker model name")->capture_default_str();
+  submit->add_option("--model", sf.model,
+                     "Worker model: a learned method (joint, featnet, ...) or toy-regression")->capture_default_str();
   submit->add_option("--model-options", sf.model_options, "Model options as a JSON object");
   submit->add_option("--data", sf.data, "Dataset path on storage every worker reads");
   submit->add_option("--samples", sf.samples, "Training pairs in the dataset (ids 0..N-1)");

@@ -5,11 +5,13 @@
 #include <cstdio>
 #include <memory>
 #include <optional>
+#include <thread>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "client/remote_localizer.h"
+#include "client/rpc_flags.h"
 #include "core/data/utias_layout.h"
 #include "core/util/files.h"
 #include "core/util/json_fields.h"
@@ -28,12 +30,7 @@ struct LocalizeFlags {
   std::string method;
   std::string checkpoint;
   std::string device = "cpu";
-  std::string server;
-  std::string token_file;
-  bool tls = false;
-  std::string tls_ca;
-  std::string tls_server_name;
-  double timeout_s = 120;
+  RpcFlags rpc;
   bool json = false;
 };
 
@@ -82,7 +79,7 @@ int Run(const CommonFlags& common, const LocalizeFlags& flags) {
   if (!config.ok()) return ReportFatal(kCommand, config.status());
   StatusOr<StereoCalibration> calibration = CalibrationFromFlags(flags);
   if (!calibration.ok()) return ReportFatal(kCommand, calibration.status());
-  if (flags.server.empty() && flags.method.empty()) {
+  if (flags.rpc.server.empty() && flags.method.empty()) {
     return ReportFatal(kCommand, InvalidArgumentError("--method: required without --server"));
   }
   StatusOr<v1::LocalizePairRequest> request =
@@ -90,7 +87,7 @@ int Run(const CommonFlags& common, const LocalizeFlags& flags) {
   if (!request.ok()) return ReportFatal(kCommand, request.status());
 
   v1::LocalizePairResponse response;
-  if (flags.server.empty()) {
+  if (flags.rpc.server.empty()) {
     StatusOr<CameraMounting> mounting = config->camera.Mounting();
     if (!mounting.ok()) return ReportFatal(kCommand, mounting.status());
     LocalizerSpec spec;
@@ -104,33 +101,26 @@ int Run(const CommonFlags& common, const LocalizeFlags& flags) {
     if (!local.ok()) return ReportFatal(kCommand, local.status());
     response = *local;
   } else {
-    RpcClientOptions rpc;
-    rpc.server = flags.server;
-    rpc.tls = flags.tls || !flags.tls_ca.empty();
-    rpc.tls_server_name = flags.tls_server_name;
-    rpc.timeout_s = flags.timeout_s;
-    if (!flags.tls_ca.empty()) {
-      StatusOr<std::string> pem = ReadFileToString(flags.tls_ca);
-      if (!pem.ok()) return ReportFatal(kCommand, pem.status().WithContext("--tls-ca"));
-      rpc.tls_root_pem = *pem;
-    }
-    if (!flags.token_file.empty()) {
-      StatusOr<std::string> token = ReadFileToString(flags.token_file);
-      if (!token.ok()) {
-        return ReportFatal(kCommand, InvalidArgumentError(fmt::format(
-                                         "--token-file {}: cannot read it", flags.token_file)));
+    StatusOr<RpcClientOptions> rpc = ToRpcClientOptions(flags.rpc);
+    if (!rpc.ok()) return ReportFatal(kCommand, rpc.status());
+    auto stub = v1::Localization::NewStub(CreateLocalizerChannel(*rpc));
+    // --wait: a starting server answers UNAVAILABLE until its model is loaded; retry.
+    const auto give_up = std::chrono::steady_clock::now() +
+                         std::chrono::duration<double>(flags.rpc.wait_s);
+    grpc::Status s;
+    while (true) {
+      grpc::ClientContext context;
+      PrepareClientContext(*rpc, &context);
+      if (flags.rpc.wait_s > 0) context.set_wait_for_ready(true);
+      s = stub->LocalizePair(&context, *request, &response);
+      if (s.error_code() != grpc::StatusCode::UNAVAILABLE ||
+          std::chrono::steady_clock::now() >= give_up) {
+        break;
       }
-      std::string t = *token;
-      while (!t.empty() && std::isspace(static_cast<unsigned char>(t.back()))) t.pop_back();
-      while (!t.empty() && std::isspace(static_cast<unsigned char>(t.front()))) t.erase(0, 1);
-      rpc.token = t;
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
     }
-    auto stub = v1::Localization::NewStub(CreateLocalizerChannel(rpc));
-    grpc::ClientContext context;
-    PrepareClientContext(rpc, &context);
-    grpc::Status s = stub->LocalizePair(&context, *request, &response);
     if (!s.ok()) {
-      return ReportFatal(kCommand, FromGrpcStatus(s).WithContext("--server " + flags.server));
+      return ReportFatal(kCommand, FromGrpcStatus(s).WithContext("--server " + flags.rpc.server));
     }
   }
   const std::string out =
@@ -259,16 +249,8 @@ void AddLocalizeCommand(CLI::App* app, const CommonFlags* common, std::function<
   cmd->add_option("--checkpoint", flags->checkpoint, "Model checkpoint (learned methods, local)");
   cmd->add_option("--device", flags->device, "Device for the networks (local)")
       ->capture_default_str();
-  cmd->add_option("--server", flags->server,
-                  "HOST:PORT of a noctua-localizer: localize through the LocalizePair RPC");
-  cmd->add_option("--token-file", flags->token_file, "File with the server's shared token");
-  cmd->add_flag("--tls", flags->tls, "Connect with TLS (system roots unless --tls-ca)");
-  cmd->add_option("--tls-ca", flags->tls_ca, "PEM root certificate to trust (implies --tls)");
-  cmd->add_option("--tls-server-name", flags->tls_server_name,
-                  "Name to check in the server's certificate instead of HOST");
-  cmd->add_option("--timeout", flags->timeout_s, "Deadline of the RPC (seconds)")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+  AddRpcFlags(cmd, "HOST:PORT of a noctua-localizer: localize through the LocalizePair RPC",
+              &flags->rpc);
   cmd->add_flag("--json", flags->json,
                 "Print one JSON object (T_target_source row-major, inliers, outcome, ...)");
   cmd->callback([common, flags, run] {

@@ -1,6 +1,9 @@
 #include "client/remote_localizer.h"
 
 #include <chrono>
+#include <thread>
+
+#include <chrono>
 
 #include <fmt/format.h>
 #include <grpcpp/create_channel.h>
@@ -73,11 +76,26 @@ StatusOr<std::unique_ptr<RemoteLocalizer>> RemoteLocalizer::Connect(
     const RemoteLocalizerOptions& options) {
   std::unique_ptr<RemoteLocalizer> remote(
       new RemoteLocalizer(options, CreateLocalizerChannel(options.rpc)));
-  grpc::ClientContext context;
-  PrepareClientContext(options.rpc, &context);
+  // A localizer listens before its model has loaded (UNAVAILABLE until then): poll until it
+  // answers, the wait is over, or it fails another way.
+  const auto give_up = std::chrono::steady_clock::now() +
+                       std::chrono::duration<double>(std::max(0.0, options.wait_for_serving_s));
   v1::ModelInfo info;
-  grpc::Status s = remote->stub_->GetModelInfo(&context, v1::GetModelInfoRequest(), &info);
-  if (!s.ok()) return RpcStatus(s, "GetModelInfo", options.rpc.server);
+  while (true) {
+    grpc::ClientContext context;
+    PrepareClientContext(options.rpc, &context);
+    if (options.wait_for_serving_s > 0) context.set_wait_for_ready(true);
+    grpc::Status s = remote->stub_->GetModelInfo(&context, v1::GetModelInfoRequest(), &info);
+    if (s.ok()) break;
+    if (s.error_code() != grpc::StatusCode::UNAVAILABLE &&
+        s.error_code() != grpc::StatusCode::DEADLINE_EXCEEDED) {
+      return RpcStatus(s, "GetModelInfo", options.rpc.server);
+    }
+    if (std::chrono::steady_clock::now() >= give_up) {
+      return RpcStatus(s, "GetModelInfo", options.rpc.server);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
   remote->method_ = info.method();
   remote->model_version_ = info.model_version();
   remote->size_multiple_ = std::max(1, info.size_multiple());

@@ -46,6 +46,9 @@ struct RemoteLocalizerOptions {
   RpcClientOptions rpc;
   bool register_sources = true;  // Prepare(kSource) registers a keyframe on the server
   bool include_matches = false;  // ask for the matched pixels (LocalizationResult diagnostics)
+  // Connect waits up to this long for a server that is starting or still loading its model
+  // (UNAVAILABLE); 0: fail at once.
+  double wait_for_serving_s = 0;
 };
 
 class RemoteLocalizer final : public Localizer {
