@@ -49,6 +49,18 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d features2d)
 find_path(GLOO_INCLUDE_DIR gloo/allreduce.h)
 if(NOCTUA_WITH_TORCH)
   find_package(Torch REQUIRED)
+  # The CUDA libtorch from PyPI ships protobuf headers of its own in its include directory,
+  # which comes before the system's in every torch target; our generated code needs the
+  # headers of the protoc that generated it. A directory holding only a link to the real
+  # google/ headers, searched first, restores the right ones.
+  list(GET TORCH_INCLUDE_DIRS 0 _torch_include)
+  if(EXISTS "${_torch_include}/google/protobuf")
+    set(_pb_shadow "${CMAKE_BINARY_DIR}/protobuf-include")
+    file(MAKE_DIRECTORY "${_pb_shadow}")
+    file(CREATE_LINK "${Protobuf_INCLUDE_DIRS}/google" "${_pb_shadow}/google" SYMBOLIC)
+    include_directories(BEFORE SYSTEM "${_pb_shadow}")
+    message(STATUS "libtorch ships protobuf headers: using ${Protobuf_INCLUDE_DIRS} first")
+  endif()
 endif()
 if(NOCTUA_BUILD_TESTS)
   find_package(GTest REQUIRED)

@@ -1,5 +1,6 @@
 # worker/: noctua-worker and the worker library (docs/distributed.md).
 option(NOCTUA_WITH_NCCL "Worker: the NCCL path for CUDA devices (needs a CUDA libtorch)" OFF)
+option(NOCTUA_WITH_GLOO "Worker: the Gloo path for CPU workers (needs gloo's headers)" ON)
 if(NOCTUA_WITH_TORCH)
   add_library(noctua_worker
     process_group.cc
@@ -15,8 +16,14 @@ if(NOCTUA_WITH_TORCH)
            noctua_proto_convert
            ${TORCH_LIBRARIES} gRPC::grpc++)
   target_include_directories(noctua_worker SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
-  # The c10d Gloo declarations are guarded by USE_C10D_GLOO (libtorch was built with it).
-  target_compile_definitions(noctua_worker PUBLIC USE_C10D_GLOO)
+  # The c10d Gloo declarations are guarded by USE_C10D_GLOO (libtorch was built with it) and
+  # need gloo's headers, which the CUDA libtorch from PyPI does not ship.
+  if(NOCTUA_WITH_GLOO)
+    if(NOT GLOO_INCLUDE_DIR)
+      message(FATAL_ERROR "NOCTUA_WITH_GLOO: gloo headers not found (Debian: libgloo-dev)")
+    endif()
+    target_compile_definitions(noctua_worker PUBLIC NOCTUA_WITH_GLOO USE_C10D_GLOO)
+  endif()
   if(NOCTUA_WITH_NCCL)
     target_compile_definitions(noctua_worker PUBLIC NOCTUA_WITH_NCCL USE_C10D_NCCL)
   endif()

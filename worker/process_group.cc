@@ -6,7 +6,9 @@
 #include <vector>
 
 #include <fmt/format.h>
+#ifdef NOCTUA_WITH_GLOO
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
+#endif
 #ifdef NOCTUA_WITH_NCCL
 #include <torch/csrc/distributed/c10d/ProcessGroupNCCL.hpp>
 #endif
@@ -58,12 +60,17 @@ StatusOr<std::unique_ptr<CommGroup>> CreateCommGroup(const c10::intrusive_ptr<c1
                                                      const CommGroupOptions& options) {
   try {
     if (options.backend == "gloo") {
+#ifdef NOCTUA_WITH_GLOO
       auto opts = c10d::ProcessGroupGloo::Options::create(options.timeout);
       opts->devices.push_back(c10d::ProcessGroupGloo::createDeviceForHostname(options.host));
       opts->threads = options.gloo_threads;
       auto pg = c10::make_intrusive<c10d::ProcessGroupGloo>(store, rank, size, opts);
       return std::unique_ptr<CommGroup>(
           new C10dGroup<c10d::ProcessGroupGloo>(std::move(pg), rank, size, "gloo"));
+#else
+      return UnimplementedError("backend gloo: this worker was built without Gloo "
+                                "(NOCTUA_WITH_GLOO=OFF); use a CUDA device (NCCL)");
+#endif
     }
     if (options.backend == "nccl") {
 #ifdef NOCTUA_WITH_NCCL

@@ -1,4 +1,6 @@
-find_package(benchmark REQUIRED)
+if(NOT TARGET benchmark::benchmark)
+  return()  # Google Benchmark absent (e.g. the GPU machine's build): skip these
+endif()
 add_executable(data_bench data_bench.cc)
 target_link_libraries(data_bench PRIVATE noctua_data benchmark::benchmark)
 noctua_target_warnings(data_bench)

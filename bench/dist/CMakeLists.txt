@@ -1,5 +1,7 @@
 # Distributed service benchmarks (docs/distributed.md, "Performance").
-find_package(benchmark REQUIRED)
+if(NOT TARGET benchmark::benchmark)
+  return()  # Google Benchmark absent (e.g. the GPU machine's build): skip these
+endif()
 add_executable(dist_coordinator_bench coordinator_bench.cc)
 target_link_libraries(dist_coordinator_bench PRIVATE noctua_coordinator benchmark::benchmark)
 noctua_target_warnings(dist_coordinator_bench)

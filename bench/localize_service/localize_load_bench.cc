@@ -111,7 +111,7 @@ int main(int argc, char** argv) {
   std::string pair_dir, localizer, method = "sift";
   int clients = 4, workers = 2;
   double seconds = 10;
-  std::vector<std::string> settings;
+  std::vector<std::string> settings, extra_server_args;
   app.add_option("--pair-dir", pair_dir, "Directory with the four PNGs and calibration.json")
       ->required();
   app.add_option("--localizer", localizer, "noctua-localizer binary (default: next to bin/)");
@@ -120,6 +120,9 @@ int main(int argc, char** argv) {
   app.add_option("--seconds", seconds, "Length of each phase")->capture_default_str()->check(CLI::Range(0.1, 600.0));
   app.add_option("--workers", workers, "Server workers")->capture_default_str()->check(CLI::Range(1, 64));
   app.add_option("--set", settings, "Config overrides passed to the server (path=value)");
+  app.add_option("--server-arg", extra_server_args,
+                 "Extra argument for noctua-localizer, e.g. --server-arg=--device "
+                 "--server-arg=cuda:0 (repeatable)");
   CLI11_PARSE(app, argc, argv);
   if (localizer.empty()) {
     localizer = std::string(NOCTUA_BIN_DIR) + "/noctua-localizer";
@@ -167,6 +170,7 @@ int main(int argc, char** argv) {
     server_args.push_back("--set");
     server_args.push_back(s);
   }
+  server_args.insert(server_args.end(), extra_server_args.begin(), extra_server_args.end());
   const pid_t pid = ::fork();
   if (pid == 0) {
     std::vector<char*> c;

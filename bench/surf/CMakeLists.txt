@@ -3,7 +3,9 @@
 if(NOT TARGET noctua_surf_test_scene)
   return()
 endif()
-find_package(benchmark REQUIRED)
+if(NOT TARGET benchmark::benchmark)
+  return()  # Google Benchmark absent (e.g. the GPU machine's build): skip these
+endif()
 add_executable(surf_bench surf_bench.cc)
 target_link_libraries(surf_bench PRIVATE noctua_features noctua_surf_test_scene benchmark::benchmark)
 noctua_target_warnings(surf_bench)

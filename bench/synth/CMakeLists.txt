@@ -1,4 +1,6 @@
-find_package(benchmark REQUIRED)
+if(NOT TARGET benchmark::benchmark)
+  return()  # Google Benchmark absent (e.g. the GPU machine's build): skip these
+endif()
 add_executable(synth_bench synth_bench.cc)
 target_link_libraries(synth_bench PRIVATE noctua_synth noctua_data benchmark::benchmark)
 noctua_target_warnings(synth_bench)

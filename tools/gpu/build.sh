@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# The CUDA build of Noctua on the GPU machine (docs/gpu.md), in one command:
+#   tools/gpu/build.sh [BUILD_DIR] [TARGET ...]
+# Unpacks the bundle of tools/gpu/make-bundle.sh (.gpu/, carried by the device call) into
+# /opt/sys, configures against the CUDA libtorch of the machine's PyTorch with NCCL on (Gloo
+# off: that wheel ships no gloo headers), and builds the given targets (default: the four
+# binaries, gpu_check and localize_load_bench) with every core.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+build="${1:-$root/build-gpu}"
+shift || true
+targets=("$@")
+[ ${#targets[@]} -gt 0 ] || targets=(noctua noctua-coordinator noctua-worker noctua-localizer
+                                     gpu_check localize_load_bench)
+sys=/opt/sys
+if [ ! -d "$sys/usr/lib/x86_64-linux-gnu" ]; then
+  mkdir -p "$sys"
+  for t in "$root/.gpu/sysroot.tgz" "$root/.gpu/extra.tgz"; do
+    [ -f "$t" ] || { echo "gpu/build.sh: $t missing (run tools/gpu/make-bundle.sh and carry .gpu)" >&2; exit 1; }
+    tar -C "$sys" -xzf "$t"
+  done
+fi
+export PATH="$sys/usr/bin:$PATH"
+export LD_LIBRARY_PATH="$sys/usr/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}"
+torch_cmake="$(python3 -c 'import torch; print(torch.utils.cmake_prefix_path)')"
+torch_root="$(cd "$torch_cmake/../.." && pwd)"
+cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release \
+  "-DCMAKE_PREFIX_PATH=$sys/usr;$sys/usr/lib/x86_64-linux-gnu/cmake;$torch_root;$torch_cmake" \
+  -DProtobuf_ROOT="$sys/usr" -DProtobuf_INCLUDE_DIR="$sys/usr/include" \
+  -DProtobuf_LIBRARY="$sys/usr/lib/x86_64-linux-gnu/libprotobuf.so" \
+  -DProtobuf_PROTOC_EXECUTABLE="$sys/usr/bin/protoc" \
+  -DOPENSSL_ROOT_DIR="$sys/usr" -DZLIB_ROOT="$sys/usr" \
+  -DNOCTUA_WITH_NCCL=ON -DNOCTUA_WITH_GLOO=OFF -DNOCTUA_BUILD_TESTS=OFF -DNOCTUA_BUILD_BENCH=ON \
+  -DTORCH_CUDA_ARCH_LIST=9.0 > "$build.configure.log" 2>&1 || { tail -n 40 "$build.configure.log"; exit 1; }
+ninja -C "$build" -j "$(nproc)" "${targets[@]}"

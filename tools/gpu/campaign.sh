@@ -1,0 +1,89 @@
+#!/usr/bin/env bash
+# One GPU measurement campaign (docs/gpu.md), run on the GPU machine after tools/gpu/build.sh:
+#   tools/gpu/campaign.sh BUILD_DIR OUT_DIR [SECTIONS]
+# SECTIONS (comma-separated, default all): parity, speed, nccl, serve. Renders its own data
+# (nothing large travels), writes logs and JSON into OUT_DIR (at most 8 files come back).
+set -uo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+build="$1"; out="$2"; sections="${3:-parity,speed,nccl,serve}"
+bin="$build/bin"; bench="$build/bench"
+export LD_LIBRARY_PATH="/opt/sys/usr/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}"
+export NCCL_NVLS_ENABLE=0 TORCH_SYMM_MEM_DISABLE_MULTICAST=1 NVSHMEM_DISABLE_NVLS=1
+work=/tmp/noctua-gpu; mkdir -p "$work" "$out"
+has() { [[ ",$sections," == *",$1,"* ]]; }
+log() { echo "== $(date +%T) $*"; }
+
+world() {  # world NAME WIDTH HEIGHT: a small rendered world and its manifest
+  local d="$work/$1"
+  [ -f "$d/manifest.txt" ] && return 0
+  cat > "$work/$1.json" <<EOC
+{"synth": {"width": $2, "height": $3, "runs": 5, "frames": 40, "threads": 0,
+           "schedule": {"first_repeat_hour": 19.0, "repeat_interval_hours": 2.0}},
+ "data": {"pairs": {"train_pairs": 32, "test_pairs": 16, "query_runs": [1, 2, 3, 4],
+                    "test_runs": [4]}}}
+EOC
+  "$bin/noctua" --config "$work/$1.json" --log-level warn synth --out "$d" &&
+    "$bin/noctua" --config "$work/$1.json" --log-level warn data manifest --data "$d" \
+      --out "$d/manifest.txt"
+}
+
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/card.txt"
+if has parity; then
+  log "parity (128 x 96)"; world small 128 96
+  "$bench/gpu_check" --config "$work/small.json" --data "$work/small" \
+    --manifest "$work/small/manifest.txt" --steps 5 --json "$out/parity.json" \
+    --write-checkpoint "$work/joint-untrained.ckpt" --log-level warn 2>&1 | tee "$out/parity.log"
+fi
+if has speed; then
+  log "speed (512 x 384)"; world large 512 384
+  for b in 2 4; do
+    "$bench/gpu_check" --config "$work/large.json" --data "$work/large" \
+      --manifest "$work/large/manifest.txt" --batch "$b" --steps 10 --skip-parity \
+      --json "$out/speed-b$b.json" --log-level warn 2>&1 | tee -a "$out/speed.log"
+  done
+fi
+if has nccl; then
+  log "NCCL world size 1 through the coordinator"; world small 128 96
+  s="$work/nccl"; rm -rf "$s"; mkdir -p "$s"
+  "$bin/noctua-coordinator" --listen 127.0.0.1:0 --port-file "$s/port" --state-dir "$s/state" \
+    > "$s/coordinator.log" 2>&1 & cpid=$!
+  for _ in $(seq 100); do [ -s "$s/port" ] && [ -s "$s/state/token" ] && break; sleep 0.1; done
+  J=("$bin/noctua" --config "$work/small.json" --set train.batch_size=4 --set train.epochs=1
+     job --coordinator "127.0.0.1:$(cat "$s/port")" --token-file "$s/state/token")
+  job=$("${J[@]}" submit --model joint --data "$work/small" --samples 16 --checkpoint-dir "$s/ck" \
+          --min-workers 1)
+  "$bin/noctua-worker" --coordinator "127.0.0.1:$(cat "$s/port")" --token-file "$s/state/token" \
+    --job "$job" --name gpu0 --device cuda:0 > "$s/worker.log" 2>&1 & wpid=$!
+  timeout 300 "${J[@]}" watch "$job" 2>&1 | tail -n 5 | tee "$out/nccl.log"
+  "${J[@]}" status "$job" >> "$out/nccl.log" 2>&1
+  grep -iE "nccl|round|error|finished" "$s/worker.log" | head -n 20 >> "$out/nccl.log"
+  kill -TERM "$wpid" "$cpid" 2>/dev/null; wait "$wpid" "$cpid" 2>/dev/null
+fi
+if has serve; then
+  log "LocalizePair on the GPU (512 x 384)"; world large 512 384
+  [ -f "$work/joint-untrained.ckpt" ] || "$bench/gpu_check" --config "$work/large.json" \
+    --data "$work/large" --manifest "$work/large/manifest.txt" --skip-parity --steps 1 \
+    --write-checkpoint "$work/joint-untrained.ckpt" --log-level warn > /dev/null 2>&1
+  p="$work/pair"; mkdir -p "$p"
+  cp "$work/large/calibration.json" "$p/"
+  cp "$work/large/run_000000/images/left/000010.png" "$p/source_left.png"
+  cp "$work/large/run_000000/images/right/000010.png" "$p/source_right.png"
+  cp "$work/large/run_000003/images/left/000010.png" "$p/target_left.png"
+  cp "$work/large/run_000003/images/right/000010.png" "$p/target_right.png"
+  for c in 1 4; do
+    "$bench/localize_load_bench" --pair-dir "$p" --method joint --clients "$c" --seconds 10 \
+      --workers 2 --server-arg=--checkpoint "--server-arg=$work/joint-untrained.ckpt" \
+      --server-arg=--device --server-arg=cuda:0 2>&1 | tee -a "$out/serve.log"
+  done
+  "$bin/noctua-localizer" --listen 127.0.0.1:0 --port-file "$work/loc.port" --method joint \
+    --checkpoint "$work/joint-untrained.ckpt" --device cuda:0 > "$work/loc.log" 2>&1 & lpid=$!
+  for _ in $(seq 300); do [ -s "$work/loc.port" ] && break; sleep 0.1; done
+  for i in 1 2 3 4 5 6; do
+    "$bin/noctua" localize --server "127.0.0.1:$(cat "$work/loc.port")" --wait 120 --json \
+      --source-left "$p/source_left.png" --source-right "$p/source_right.png" \
+      --target-left "$p/target_left.png" --target-right "$p/target_right.png" \
+      --calib "$p/calibration.json" 2>&1 | tail -n 1 >> "$out/serve-stages.jsonl"
+  done
+  kill -TERM "$lpid"; wait "$lpid" 2>/dev/null
+fi
+log "done"
