@@ -49,18 +49,30 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d features2d)
 find_path(GLOO_INCLUDE_DIR gloo/allreduce.h)
 if(NOCTUA_WITH_TORCH)
   find_package(Torch REQUIRED)
-  # The CUDA libtorch from PyPI ships protobuf headers of its own in its include directory,
-  # which comes before the system's in every torch target; our generated code needs the
-  # headers of the protoc that generated it. A directory holding only a link to the real
-  # google/ headers, searched first, restores the right ones.
+  # The CUDA libtorch from PyPI ships protobuf and fmt headers of its own (other versions) in
+  # its include directory, which comes before the system's in every torch target; our
+  # generated code needs the headers of the protoc that generated it, and spdlog those of the
+  # fmt it was built with. A directory holding only links to the real google/ and fmt/
+  # headers, searched first, restores the right ones.
   list(GET TORCH_INCLUDE_DIRS 0 _torch_include)
-  if(EXISTS "${_torch_include}/google/protobuf")
-    set(_pb_shadow "${CMAKE_BINARY_DIR}/protobuf-include")
-    file(MAKE_DIRECTORY "${_pb_shadow}")
-    file(CREATE_LINK "${Protobuf_INCLUDE_DIRS}/google" "${_pb_shadow}/google" SYMBOLIC)
-    include_directories(BEFORE SYSTEM "${_pb_shadow}")
-    message(STATUS "libtorch ships protobuf headers: using ${Protobuf_INCLUDE_DIRS} first")
+  get_target_property(_fmt_include fmt::fmt INTERFACE_INCLUDE_DIRECTORIES)
+  if(NOT _fmt_include)
+    set(_fmt_include "${Protobuf_INCLUDE_DIRS}")
   endif()
+  list(GET _fmt_include 0 _fmt_include)
+  set(_shadow "${CMAKE_BINARY_DIR}/system-include-first")
+  foreach(_pair "google|${Protobuf_INCLUDE_DIRS}" "fmt|${_fmt_include}")
+    string(REPLACE "|" ";" _pair "${_pair}")
+    list(GET _pair 0 _name)
+    list(GET _pair 1 _real)
+    if(NOT _torch_include STREQUAL _real AND EXISTS "${_torch_include}/${_name}"
+       AND EXISTS "${_real}/${_name}")
+      file(MAKE_DIRECTORY "${_shadow}")
+      file(CREATE_LINK "${_real}/${_name}" "${_shadow}/${_name}" SYMBOLIC)
+      include_directories(BEFORE SYSTEM "${_shadow}")
+      message(STATUS "libtorch ships ${_name}/ headers: using those in ${_real} first")
+    endif()
+  endforeach()
 endif()
 if(NOCTUA_BUILD_TESTS)
   find_package(GTest REQUIRED)

@@ -19,6 +19,9 @@ pkgs=(
   python3-grpcio python3-grpc-tools clang libclang-rt-14-dev openssl
   # models: the VGG16 import test exports a torchvision VGG16 (tools/convert_vgg16.py)
   python3-torchvision
+  # deploy/check.sh (issue 8): YAML and shell linters, the manifests' checker; debootstrap
+  # for deploy/docker/chroot-build-check.sh (not run by CI)
+  yamllint shellcheck python3-yaml debootstrap
 )
 # shellcheck disable=SC2206
 pkgs+=(${NOCTUA_DEPS_EXTRA:-})

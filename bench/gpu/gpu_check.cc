@@ -4,8 +4,9 @@
 //           device, one training step's forward + backward on the same batch: every loss
 //           term and every gradient compared (relative to the largest gradient);
 //   infer   the joint model's InferPairs (matching, stereo, RANSAC, pose) on both devices;
-//   speed   the joint training step (forward, backward, Adam) on the device: pairs/s and peak
-//           memory, with the chunked dense matcher and the naive one;
+//   speed   the training step (forward, backward, Adam) of each --speed-methods mode on the
+//           device: pairs/s and peak memory, with the chunked dense matcher (and the naive one
+//           with --naive-matcher);
 //   matmul  a bf16 8192^3 matrix product: the card's measured peak, for comparison.
 // Writes one JSON object (--json) and a readable summary on stdout. Also writes an untrained
 // joint checkpoint (--write-checkpoint) for serving benchmarks.
@@ -179,12 +180,13 @@ nlohmann::json InferParity(const NoctuaConfig& config, const at::Device& device,
   return j;
 }
 
-nlohmann::json Speed(const NoctuaConfig& base, const at::Device& device, PairLoader& loader,
-                     int64_t chunk_pixels, int steps) {
+nlohmann::json Speed(Method method, const NoctuaConfig& base, const at::Device& device,
+                     PairLoader& loader, int64_t chunk_pixels, int steps) {
   NoctuaConfig config = base;
   config.models.matcher_chunk_pixels = chunk_pixels;
-  nlohmann::json j = {{"matcher_chunk_pixels", chunk_pixels}};
-  StatusOr<ModelBundle> bundle = CreateModelBundle(Method::kJoint, config, device, true, 5);
+  nlohmann::json j = {{"method", std::string(MethodName(method))},
+                      {"matcher_chunk_pixels", chunk_pixels}};
+  StatusOr<ModelBundle> bundle = CreateModelBundle(method, config, device, true, 5);
   if (!bundle.ok()) return {{"error", bundle.status().ToString()}};
   StatusOr<std::unique_ptr<StageTrainer>> trainer = StageTrainer::Create(&*bundle, 0, config);
   if (!trainer.ok()) return {{"error", trainer.status().ToString()}};
@@ -245,7 +247,8 @@ nlohmann::json MatmulPeak(const at::Device& device) {
 
 int Run(const CommonFlags& common, const std::string& data, const std::string& manifest_path,
         const std::string& device_name, int batch_size, int steps, const std::string& json_out,
-        const std::string& checkpoint_out, bool skip_parity) {
+        const std::string& checkpoint_out, bool skip_parity, const std::string& speed_methods,
+        bool naive_too) {
   StatusOr<NoctuaConfig> config = SetUpProcess(common, "gpu_check");
   if (!config.ok()) return ReportFatal("gpu_check", config.status());
   config->train.outlier_tolerance = std::max(config->train.outlier_tolerance, 1000.0);
@@ -284,11 +287,19 @@ int Run(const CommonFlags& common, const std::string& data, const std::string& m
     out["infer"] = InferParity(*config, device, batch);
     std::printf("infer joint: %s\n", out["infer"].dump().c_str());
   }
-  for (int64_t chunk : {config->models.matcher_chunk_pixels, int64_t{0}}) {
-    spdlog::info("speed: chunk_pixels {}", chunk);
-    nlohmann::json s = Speed(*config, device, **loader, chunk, steps);
-    std::printf("speed chunk %-6lld %s\n", static_cast<long long>(chunk), s.dump().c_str());
-    out["speed"].push_back(s);
+  StatusOr<std::vector<Method>> timed = ParseMethodList(speed_methods);
+  if (!timed.ok()) return ReportFatal("gpu_check", timed.status().WithContext("--speed-methods"));
+  for (Method m : *timed) {
+    if (!GetMethodInfo(m).trained()) continue;
+    std::vector<int64_t> chunks = {config->models.matcher_chunk_pixels};
+    if (naive_too && GetMethodInfo(m).uses_featnet()) chunks.push_back(0);
+    for (int64_t chunk : chunks) {
+      spdlog::info("speed: {} chunk_pixels {}", MethodName(m), chunk);
+      nlohmann::json s = Speed(m, *config, device, **loader, chunk, steps);
+      std::printf("speed %-24s chunk %-6lld %s\n", std::string(MethodName(m)).c_str(),
+                  static_cast<long long>(chunk), s.dump().c_str());
+      out["speed"].push_back(s);
+    }
   }
   out["matmul_bf16"] = MatmulPeak(device);
   std::printf("matmul bf16: %s\n", out["matmul_bf16"].dump().c_str());
@@ -319,7 +330,8 @@ int main(int argc, char** argv) {
   noctua::AddCommonFlags(&app, &common);
   std::string data, manifest, device = "cuda:0", json, checkpoint;
   int batch = 2, steps = 10;
-  bool skip_parity = false;
+  bool skip_parity = false, naive = false;
+  std::string speed_methods = "joint";
   app.add_option("--data", data, "Dataset root (UTIAS layout)")->required();
   app.add_option("--manifest", manifest, "Manifest; its train split supplies the batches")
       ->required();
@@ -329,6 +341,12 @@ int main(int argc, char** argv) {
   app.add_option("--json", json, "Write the results as JSON to this file");
   app.add_option("--write-checkpoint", checkpoint, "Also write an untrained joint checkpoint");
   app.add_flag("--skip-parity", skip_parity, "Only the speed and matmul measurements");
+  app.add_option("--speed-methods", speed_methods,
+                 "Methods whose training step is timed (comma-separated, or 'all')")
+      ->capture_default_str();
+  app.add_flag("--naive-matcher", naive,
+               "Also time the FeatNet methods with the naive (unchunked) dense matcher");
   NOCTUA_CLI_PARSE(app, argc, argv);
-  return noctua::Run(common, data, manifest, device, batch, steps, json, checkpoint, skip_parity);
+  return noctua::Run(common, data, manifest, device, batch, steps, json, checkpoint, skip_parity,
+                     speed_methods, naive);
 }

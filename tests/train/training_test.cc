@@ -1,6 +1,7 @@
 // Training modes on a tiny rendered dataset: every mode steps with finite losses and moves
-// exactly the parameters its stage trains; a short FeatNet training lowers the pose error of
-// held-out pairs; a trained bundle round-trips through a checkpoint bit for bit.
+// exactly the parameters its stage trains; a short seeded FeatNet training lowers the pose
+// error of the pairs it trains on; a trained bundle round-trips through a checkpoint bit for
+// bit.
 #include <cmath>
 #include <set>
 
@@ -146,6 +147,40 @@ TEST(TrainingModesTest, BundleRoundTripsThroughACheckpointBitForBit) {
   Checkpoint featnet_only;
   SaveModuleState(*a->featnet, "featnet", &featnet_only);
   EXPECT_FALSE(LoadBundle(featnet_only, &*b).ok());
+}
+
+// The gradient reaches the pose through matching, back-projection and the weighted SVD: a
+// seeded FeatNet trained for a few dozen steps on two fixed pairs lowers their pose loss
+// (the SVD pose error against the ground truth) well below where it started.
+TEST(TrainingModesTest, ShortSeededFeatNetTrainingLowersThePoseError) {
+  Fixture f = Load();
+  f.config.train.learning_rate = 1e-3;
+  f.config.train.outlier_tolerance = 1000.0;  // see above: 12 keypoints at 64 x 48
+  f.config.train.min_inliers = 3;
+  LoaderOptions lo = f.config.data.loader;
+  lo.batch_size = 2;
+  lo.shuffle = false;
+  auto loader = PairLoader::Create(f.dataset, f.manifest.train, lo, f.config.data.sgbm);
+  ASSERT_TRUE(loader.ok()) << loader.status();
+  auto batch = (*loader)->Next();
+  ASSERT_TRUE(batch.ok() && batch->has_value()) << batch.status();
+  StatusOr<ModelBundle> bundle = CreateModelBundle(Method::kFeatNet, f.config, at::kCPU, true, 9);
+  ASSERT_TRUE(bundle.ok()) << bundle.status();
+  StatusOr<std::unique_ptr<StageTrainer>> t = StageTrainer::Create(&*bundle, 0, f.config);
+  ASSERT_TRUE(t.ok()) << t.status();
+  std::vector<double> pose;
+  for (int step = 0; step < 30; ++step) {
+    (*t)->ZeroGrad();
+    StatusOr<StepLosses> l = (*t)->ForwardBackward(**batch, /*pose_enabled=*/true);
+    ASSERT_TRUE(l.ok()) << l.status();
+    ASSERT_TRUE(l->terms.count("pose")) << "step " << step << ": no usable pair";
+    pose.push_back(l->terms.at("pose"));
+    (*t)->Step();
+  }
+  const double first = pose.front();
+  const double last3 = (pose[pose.size() - 1] + pose[pose.size() - 2] + pose[pose.size() - 3]) / 3;
+  std::printf("featnet pose loss: first %.4f, mean of the last three %.4f\n", first, last3);
+  EXPECT_LT(last3, 0.5 * first);
 }
 
 }  // namespace

@@ -39,6 +39,7 @@ if has speed; then
   for b in 2 4; do
     "$bench/gpu_check" --config "$work/large.json" --data "$work/large" \
       --manifest "$work/large/manifest.txt" --batch "$b" --steps 10 --skip-parity \
+      --speed-methods "$([ "$b" = 2 ] && echo all || echo joint)" --naive-matcher \
       --json "$out/speed-b$b.json" --log-level warn 2>&1 | tee -a "$out/speed.log"
   done
 fi
