@@ -22,6 +22,8 @@ pkgs=(
   # deploy/check.sh (issue 8): YAML and shell linters, the manifests' checker; debootstrap
   # for deploy/docker/chroot-build-check.sh (not run by CI)
   yamllint shellcheck python3-yaml debootstrap
+  # tools/cuda-compile-check.sh: fetches PyPI's CUDA libtorch 2.11 and unpacks its headers
+  unzip python3-pip
 )
 # shellcheck disable=SC2206
 pkgs+=(${NOCTUA_DEPS_EXTRA:-})

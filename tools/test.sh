@@ -31,6 +31,11 @@ NOCTUA_BUILD_DIR="$root/build" "$root/tools/build.sh" -DNOCTUA_WITH_TORCH=ON -DN
 echo "== tests"
 run_ctest "$root/build" "main build"
 
+if [ "${NOCTUA_SKIP_CUDA_CHECK:-0}" != "1" ]; then
+  echo "== CUDA configuration: compile check against libtorch 2.11 (docs/gpu.md)"
+  NOCTUA_JOBS="$jobs" "$root/tools/cuda-compile-check.sh" "$root/build-cuda-check"
+fi
+
 if [ "${NOCTUA_SKIP_SANITIZE:-0}" != "1" ]; then
   echo "== build (ASan + UBSan, torch-free)"
   NOCTUA_BUILD_DIR="$root/build-sanitize" "$root/tools/build.sh" -DNOCTUA_WITH_TORCH=OFF \

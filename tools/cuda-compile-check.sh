@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Compiles the CUDA configuration's torch-API-sensitive translation units against the CUDA
+# libtorch 2.11 of PyPI (the GPU machine's version), so that the GPU path cannot rot between
+# GPU runs: c10d NCCL/Store, autograd hooks, Adam state, the models, the training step and
+# gpu_check's CUDA allocator statistics. Objects only (a full CUDA build here takes ~40 min
+# on 2 cores; docs/gpu.md has the full one). Needs the CUDA toolkit (nvcc, NCCL); without it
+# this says so and exits 0, unless NOCTUA_REQUIRE_CUDA_CHECK=1.
+#   tools/cuda-compile-check.sh [BUILD_DIR]      # default build-cuda-check/
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="${1:-$root/build-cuda-check}"
+cuda="${CUDA_HOME:-/usr/local/cuda}"
+if [ ! -x "$cuda/bin/nvcc" ]; then
+  echo "cuda-compile-check: no CUDA toolkit at $cuda: not checked"
+  [ "${NOCTUA_REQUIRE_CUDA_CHECK:-0}" = 1 ] && exit 1
+  exit 0
+fi
+cache="${NOCTUA_TORCH_CUDA_CACHE:-$HOME/.cache/noctua/torch-2.11.0-cuda}"
+if [ ! -f "$cache/torch/share/cmake/Torch/TorchConfig.cmake" ]; then
+  mkdir -p "$cache"
+  python3 -m pip download --quiet --no-deps --only-binary=:all: --python-version 3.11 \
+    --platform manylinux_2_28_x86_64 -d "$cache" torch==2.11.0
+  (cd "$cache" && unzip -q -o torch-2.11.0-*.whl 'torch/include/*' 'torch/lib/*' 'torch/share/*')
+  rm -f "$cache"/torch-2.11.0-*.whl
+fi
+T="$cache/torch"
+cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release \
+  "-DCMAKE_PREFIX_PATH=$T;$T/share/cmake" -DProtobuf_INCLUDE_DIR=/usr/include \
+  -DNOCTUA_WITH_NCCL=ON -DNOCTUA_WITH_GLOO=OFF -DNOCTUA_BUILD_TESTS=OFF -DNOCTUA_BUILD_BENCH=ON \
+  -DCUDAToolkit_ROOT="$cuda" > "$build.configure.log" 2>&1 ||
+  { tail -n 40 "$build.configure.log"; exit 1; }
+objects=(
+  worker/CMakeFiles/noctua_worker.dir/process_group.cc.o
+  worker/CMakeFiles/noctua_worker.dir/rpc_store.cc.o
+  worker/CMakeFiles/noctua_worker.dir/grad_reducer.cc.o
+  core/train/CMakeFiles/noctua_checkpoint.dir/module_state.cc.o
+  core/models/CMakeFiles/noctua_models.dir/featnet.cc.o
+  core/models/CMakeFiles/noctua_models.dir/soft_matcher.cc.o
+  core/train/CMakeFiles/noctua_train.dir/training_step.cc.o
+  bench/gpu/CMakeFiles/gpu_check.dir/gpu_check.cc.o
+)
+ninja -C "$build" -j "${NOCTUA_JOBS:-$(nproc)}" "${objects[@]}"
+echo "cuda-compile-check: ${#objects[@]} translation units compile against libtorch 2.11 (CUDA)"
