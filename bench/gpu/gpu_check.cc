@@ -248,7 +248,7 @@ nlohmann::json MatmulPeak(const at::Device& device) {
 int Run(const CommonFlags& common, const std::string& data, const std::string& manifest_path,
         const std::string& device_name, int batch_size, int steps, const std::string& json_out,
         const std::string& checkpoint_out, bool skip_parity, const std::string& speed_methods,
-        bool naive_too) {
+        bool naive_too, bool allow_tf32) {
   StatusOr<NoctuaConfig> config = SetUpProcess(common, "gpu_check");
   if (!config.ok()) return ReportFatal("gpu_check", config.status());
   config->train.outlier_tolerance = std::max(config->train.outlier_tolerance, 1000.0);
@@ -274,6 +274,14 @@ int Run(const CommonFlags& common, const std::string& data, const std::string& m
   out["image"] = {batch.source_left.size(3), batch.source_left.size(2)};
   out["batch"] = batch_size;
   if (!skip_parity) {
+    // Parity in full float32: cuDNN convolutions default to TF32 on Ampere and later (10-bit
+    // mantissa), which the pose gradients (through the SVD) amplify far beyond what the CPU
+    // comparison can tell apart from a bug. The speed section runs with the defaults.
+    const bool tf32_cudnn = at::globalContext().allowTF32CuDNN();
+    const bool tf32_cublas = at::globalContext().allowTF32CuBLAS();
+    at::globalContext().setAllowTF32CuDNN(allow_tf32);
+    at::globalContext().setAllowTF32CuBLAS(allow_tf32);
+    out["parity_tf32"] = allow_tf32;
     for (const MethodInfo& info : AllMethods()) {
       if (!info.trained()) continue;
       spdlog::info("parity: {}", info.name);
@@ -286,6 +294,8 @@ int Run(const CommonFlags& common, const std::string& data, const std::string& m
     spdlog::info("inference parity (joint)");
     out["infer"] = InferParity(*config, device, batch);
     std::printf("infer joint: %s\n", out["infer"].dump().c_str());
+    at::globalContext().setAllowTF32CuDNN(tf32_cudnn);
+    at::globalContext().setAllowTF32CuBLAS(tf32_cublas);
   }
   StatusOr<std::vector<Method>> timed = ParseMethodList(speed_methods);
   if (!timed.ok()) return ReportFatal("gpu_check", timed.status().WithContext("--speed-methods"));
@@ -330,7 +340,7 @@ int main(int argc, char** argv) {
   noctua::AddCommonFlags(&app, &common);
   std::string data, manifest, device = "cuda:0", json, checkpoint;
   int batch = 2, steps = 10;
-  bool skip_parity = false, naive = false;
+  bool skip_parity = false, naive = false, allow_tf32 = false;
   std::string speed_methods = "joint";
   app.add_option("--data", data, "Dataset root (UTIAS layout)")->required();
   app.add_option("--manifest", manifest, "Manifest; its train split supplies the batches")
@@ -346,7 +356,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--naive-matcher", naive,
                "Also time the FeatNet methods with the naive (unchunked) dense matcher");
+  app.add_flag("--parity-tf32", allow_tf32, "Leave TF32 on for the parity section");
   NOCTUA_CLI_PARSE(app, argc, argv);
   return noctua::Run(common, data, manifest, device, batch, steps, json, checkpoint, skip_parity,
-                     speed_methods, naive);
+                     speed_methods, naive, allow_tf32);
 }

@@ -4,7 +4,6 @@
 # SECTIONS (comma-separated, default all): parity, speed, nccl, serve. Renders its own data
 # (nothing large travels), writes logs and JSON into OUT_DIR (at most 8 files come back).
 set -uo pipefail
-root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 build="$1"; out="$2"; sections="${3:-parity,speed,nccl,serve}"
 bin="$build/bin"; bench="$build/bench"
 export LD_LIBRARY_PATH="/opt/sys/usr/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}"
@@ -17,7 +16,7 @@ world() {  # world NAME WIDTH HEIGHT: a small rendered world and its manifest
   local d="$work/$1"
   [ -f "$d/manifest.txt" ] && return 0
   cat > "$work/$1.json" <<EOC
-{"synth": {"width": $2, "height": $3, "runs": 5, "frames": 40, "threads": 0,
+{"synth": {"width": $2, "height": $3, "runs": 5, "frames": 40, "threads": 0, "world": {"use_photos": false},
            "schedule": {"first_repeat_hour": 19.0, "repeat_interval_hours": 2.0}},
  "data": {"pairs": {"train_pairs": 32, "test_pairs": 16, "query_runs": [1, 2, 3, 4],
                     "test_runs": [4]}}}
@@ -33,6 +32,9 @@ if has parity; then
   "$bench/gpu_check" --config "$work/small.json" --data "$work/small" \
     --manifest "$work/small/manifest.txt" --steps 5 --json "$out/parity.json" \
     --write-checkpoint "$work/joint-untrained.ckpt" --log-level warn 2>&1 | tee "$out/parity.log"
+  "$bench/gpu_check" --config "$work/small.json" --data "$work/small" --parity-tf32 \
+    --manifest "$work/small/manifest.txt" --steps 5 --speed-methods featnet \
+    --json "$out/parity-tf32.json" --log-level warn 2>&1 | tee "$out/parity-tf32.log"
 fi
 if has speed; then
   log "speed (512 x 384)"; world large 512 384
@@ -79,7 +81,7 @@ if has serve; then
   "$bin/noctua-localizer" --listen 127.0.0.1:0 --port-file "$work/loc.port" --method joint \
     --checkpoint "$work/joint-untrained.ckpt" --device cuda:0 > "$work/loc.log" 2>&1 & lpid=$!
   for _ in $(seq 300); do [ -s "$work/loc.port" ] && break; sleep 0.1; done
-  for i in 1 2 3 4 5 6; do
+  for _ in 1 2 3 4 5 6; do
     "$bin/noctua" localize --server "127.0.0.1:$(cat "$work/loc.port")" --wait 120 --json \
       --source-left "$p/source_left.png" --source-right "$p/source_right.png" \
       --target-left "$p/target_left.png" --target-right "$p/target_right.png" \

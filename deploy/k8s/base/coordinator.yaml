@@ -1,0 +1,102 @@
+# noctua-coordinator: one replica (its journal has one writer), Recreate so an old pod has
+# released the state volume before the new one starts. Workers and `noctua job` reach it at
+# noctua-coordinator:50051; every RPC carries the token from the noctua-token Secret.
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: noctua-coordinator
+  labels:
+    app.kubernetes.io/name: noctua
+    app.kubernetes.io/component: coordinator
+spec:
+  replicas: 1
+  strategy:
+    type: Recreate
+  selector:
+    matchLabels:
+      app.kubernetes.io/name: noctua
+      app.kubernetes.io/component: coordinator
+  template:
+    metadata:
+      labels:
+        app.kubernetes.io/name: noctua
+        app.kubernetes.io/component: coordinator
+    spec:
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 10001
+        runAsGroup: 10001
+        fsGroup: 10001
+      # SIGTERM: in-flight calls get --shutdown-grace (10 s) before the journal is closed.
+      terminationGracePeriodSeconds: 30
+      containers:
+        - name: coordinator
+          image: noctua-cpu
+          command: [noctua-coordinator]
+          args:
+            - --listen=0.0.0.0:50051
+            - --state-dir=/var/lib/noctua/state
+            - --token-file=/etc/noctua/token/token
+            - --verify-checkpoints=size
+          ports:
+            - name: grpc
+              containerPort: 50051
+          readinessProbe:
+            grpc:
+              port: 50051
+            periodSeconds: 5
+          livenessProbe:
+            grpc:
+              port: 50051
+            initialDelaySeconds: 10
+            periodSeconds: 10
+            failureThreshold: 6
+          resources:
+            requests:
+              cpu: 500m
+              memory: 512Mi
+            limits:
+              cpu: "2"
+              memory: 2Gi
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities:
+              drop: [ALL]
+          volumeMounts:
+            - name: state
+              mountPath: /var/lib/noctua/state
+            - name: shared
+              mountPath: /shared
+            - name: token
+              mountPath: /etc/noctua/token
+              readOnly: true
+      volumes:
+        - name: state
+          persistentVolumeClaim:
+            claimName: noctua-state
+        # The coordinator checks committed checkpoints (size) on the shared volume.
+        - name: shared
+          persistentVolumeClaim:
+            claimName: noctua-shared
+        - name: token
+          secret:
+            secretName: noctua-token
+            defaultMode: 0440
+---
+apiVersion: v1
+kind: Service
+metadata:
+  name: noctua-coordinator
+  labels:
+    app.kubernetes.io/name: noctua
+    app.kubernetes.io/component: coordinator
+spec:
+  selector:
+    app.kubernetes.io/name: noctua
+    app.kubernetes.io/component: coordinator
+  ports:
+    - name: grpc
+      port: 50051
+      targetPort: grpc
+      appProtocol: grpc

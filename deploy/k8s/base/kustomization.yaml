@@ -1,0 +1,31 @@
+# The long-running part of a Noctua cluster: the coordinator (state + shared storage), the
+# localizer service, their configuration and the shared token. Apply it first:
+#   deploy/k8s/make-token.sh && kubectl apply -k deploy/k8s/base
+# Workers are a separate kustomization (../training), applied once a job is submitted.
+apiVersion: kustomize.config.k8s.io/v1beta1
+kind: Kustomization
+namespace: noctua
+labels:
+  - pairs:
+      app.kubernetes.io/part-of: noctua
+resources:
+  - namespace.yaml
+  - storage.yaml
+  - coordinator.yaml
+  - localizer.yaml
+configMapGenerator:
+  - name: noctua-config
+    files:
+      - config.json
+secretGenerator:
+  # secrets/token is made by ../make-token.sh (32 random bytes, hex) and never committed.
+  - name: noctua-token
+    files:
+      - token=secrets/token
+generatorOptions:
+  # Stable names: the training kustomization refers to them from another build.
+  disableNameSuffixHash: true
+images:
+  - name: noctua-cpu
+    newName: registry.example.com/noctua/noctua-cpu
+    newTag: "0.1.0"
