@@ -10,6 +10,7 @@
 #include "client/job_command.h"
 #ifdef NOCTUA_HAVE_TORCH
 #include "client/eval_command.h"
+#include "client/figure_command.h"
 #include "client/train_command.h"
 #endif
 #include "client/synth_command.h"
@@ -57,6 +58,7 @@ int Main(int argc, char** argv) {
 #ifdef NOCTUA_HAVE_TORCH
   AddTrainCommand(&app, &common, &run);
   AddEvalCommand(&app, &common, &run);
+  AddFigureCommand(&app, &common, &run);
 #endif
   NOCTUA_CLI_PARSE(app, argc, argv);
   return run ? run() : 0;

@@ -14,6 +14,7 @@
 #include "core/data/utias_layout.h"
 #include "core/localize/evaluation.h"
 #include "core/localize/localizer.h"
+#include "core/train/figure.h"
 #include "core/train/local_trainer.h"
 #include "core/train/model_bundle.h"
 #include "core/train/module_state.h"
@@ -181,6 +182,46 @@ TEST(TrainingModesTest, ShortSeededFeatNetTrainingLowersThePoseError) {
   const double last3 = (pose[pose.size() - 1] + pose[pose.size() - 2] + pose[pose.size() - 3]) / 3;
   std::printf("featnet pose loss: first %.4f, mean of the last three %.4f\n", first, last3);
   EXPECT_LT(last3, 0.5 * first);
+}
+
+// Figure 4: a 3 x 3 grid of W x H tiles; the source tile holds the source image's pixels
+// (below its label) and the target tile the target's.
+TEST(TrainingModesTest, PairFigureLaysOutTheImagesOfThePair) {
+  Fixture f = Load();
+  LoaderOptions lo = f.config.data.loader;
+  lo.batch_size = 1;
+  lo.shuffle = false;
+  auto loader = PairLoader::Create(f.dataset, f.manifest.test, lo, f.config.data.sgbm);
+  ASSERT_TRUE(loader.ok()) << loader.status();
+  auto batch = (*loader)->Read({0});
+  ASSERT_TRUE(batch.ok()) << batch.status();
+  StatusOr<ModelBundle> bundle = CreateModelBundle(Method::kJoint, f.config, at::kCPU, false, 4);
+  ASSERT_TRUE(bundle.ok()) << bundle.status();
+  StatusOr<Image> fig = RenderPairFigure(*bundle, *batch, f.config);
+  ASSERT_TRUE(fig.ok()) << fig.status();
+  const int w = static_cast<int>(batch->source_left.size(3));
+  const int h = static_cast<int>(batch->source_left.size(2));
+  ASSERT_EQ(fig->width(), 3 * w);
+  ASSERT_EQ(fig->height(), 3 * h);
+  ASSERT_EQ(fig->channels(), 3);
+  const at::Tensor src = (batch->source_left[0] * 255.0).round().to(at::kByte).permute({1, 2, 0});
+  const at::Tensor tgt = (batch->target_left[0] * 255.0).round().to(at::kByte).permute({1, 2, 0});
+  int64_t mismatches = 0;
+  for (int y = 20; y < h; ++y) {  // below the label
+    for (int x = 0; x < w; ++x) {
+      for (int c = 0; c < 3; ++c) {
+        mismatches += fig->row(y)[3 * x + c] != src[y][x][c].item<uint8_t>();
+        mismatches += fig->row(y)[3 * (x + w) + c] != tgt[y][x][c].item<uint8_t>();
+      }
+    }
+  }
+  EXPECT_EQ(mismatches, 0);
+  // The classical rows have no detector maps to draw.
+  StatusOr<ModelBundle> sift = CreateModelBundle(Method::kSift, f.config, at::kCPU, false, 4);
+  if (sift.ok()) {
+    EXPECT_EQ(RenderPairFigure(*sift, *batch, f.config).status().code(),
+              StatusCode::kFailedPrecondition);
+  }
 }
 
 }  // namespace
