@@ -31,7 +31,7 @@ TEST(ClientTest, JobCommandsTokenAndValidation) {
   EXPECT_NE(out.find("train.batch_size"), std::string::npos) << out;
   // A small job submitted and watched through the client, one worker.
   EXPECT_EQ(cluster.RunClient("--set train.epochs=1 --set train.batch_size=10 --set train.seed=3 " +
-                                  conn + auth + " submit --samples 200 --checkpoint-dir " +
+                                  conn + auth + " submit --model toy-regression --samples 200 --checkpoint-dir " +
                                   cluster.dir() + "/ck --name via-cli",
                               &out),
             0)
