@@ -37,6 +37,7 @@ objects=(
   core/models/CMakeFiles/noctua_models.dir/featnet.cc.o
   core/models/CMakeFiles/noctua_models.dir/soft_matcher.cc.o
   core/train/CMakeFiles/noctua_train.dir/training_step.cc.o
+  core/train/CMakeFiles/noctua_train.dir/pair_inference.cc.o
   bench/gpu/CMakeFiles/gpu_check.dir/gpu_check.cc.o
 )
 ninja -C "$build" -j "${NOCTUA_JOBS:-$(nproc)}" "${objects[@]}"

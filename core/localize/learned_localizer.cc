@@ -111,14 +111,15 @@ class LearnedLocalizerImpl final : public Localizer {
     in.source_disparity = s->disparity;
     in.target_disparity = t->disparity;
     in.calibration = s->calibration;
-    auto t0 = std::chrono::steady_clock::now();
     std::vector<PairInference> r;
+    InferTimings stages;
     {
       std::lock_guard<std::mutex> lock(mu_);
-      NOCTUA_ASSIGN_OR_RETURN(r, InferPairs(bundle_, in, config_, ransac));
+      NOCTUA_ASSIGN_OR_RETURN(r, InferPairs(bundle_, in, config_, ransac, &stages));
     }
-    // Networks, matching and RANSAC run fused in InferPairs; report them as networks.
-    result.timings.networks_ms = MsSince(t0);
+    result.timings.networks_ms += stages.networks_ms;
+    result.timings.matching_ms += stages.matching_ms;
+    result.timings.ransac_ms += stages.ransac_ms;
     PairInference& p = r.at(0);
     result.outcome = p.outcome;
     result.T_target_source = p.T_target_source;

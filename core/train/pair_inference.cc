@@ -4,6 +4,9 @@
 #include <fmt/format.h>
 #include <opencv2/core.hpp>
 #include <torch/csrc/autograd/grad_mode.h>
+#include <torch/cuda.h>
+
+#include <chrono>
 
 #include "core/features/classical_localizer.h"
 #include "core/models/pair_pipeline.h"
@@ -68,14 +71,31 @@ StatusOr<std::vector<PairInference>> InferSurf(const PairForward& f, const PairI
 StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
                                                 const PairInferenceInputs& in,
                                                 const NoctuaConfig& config,
-                                                const RansacOptions& ransac) {
+                                                const RansacOptions& ransac,
+                                                InferTimings* timings) {
   torch::NoGradGuard no_grad;
   bundle.SetTraining(false);
   const at::Device dev = bundle.device;
   const bool featnet = bundle.info().uses_featnet();
+  // Stage boundaries: wait for the device's queued work so that each stage is charged its own.
+  auto t = std::chrono::steady_clock::now();
+  auto lap = [&](double* ms) {
+    if (timings == nullptr) return;
+    if (dev.is_cuda()) torch::cuda::synchronize(dev.has_index() ? dev.index() : -1);
+    const auto now = std::chrono::steady_clock::now();
+    *ms += std::chrono::duration<double, std::milli>(now - t).count();
+    t = now;
+  };
+  InferTimings unused;
+  InferTimings& tm = timings ? *timings : unused;
   NOCTUA_ASSIGN_OR_RETURN(PairForward f, ForwardPair(bundle, in.source_left.to(dev),
                                                      in.target_left.to(dev), featnet));
-  if (!featnet) return InferSurf(f, in, config, ransac);
+  lap(&tm.networks_ms);
+  if (!featnet) {
+    auto r = InferSurf(f, in, config, ransac);
+    lap(&tm.ransac_ms);
+    return r;
+  }
 
   NOCTUA_ASSIGN_OR_RETURN(StereoCamera camera,
                           StereoCamera::Create(in.calibration, config.camera.min_depth,
@@ -86,7 +106,9 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
   NOCTUA_ASSIGN_OR_RETURN(PairMatches m,
                           MatchPair(f.source, f.target, in.source_disparity.to(dev),
                                     in.target_disparity.to(dev), camera, matcher));
+  lap(&tm.matching_ms);
   NOCTUA_ASSIGN_OR_RETURN(std::vector<RansacResult> rs, RansacPoses(m, ransac));
+  lap(&tm.ransac_ms);
   const at::Tensor sk = m.source_keypoints.detach().to(at::kCPU, at::kDouble).contiguous();
   const at::Tensor tk = m.matches.target_points.detach().to(at::kCPU, at::kDouble).contiguous();
   auto a = sk.accessor<double, 3>();

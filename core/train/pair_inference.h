@@ -33,11 +33,21 @@ struct PairInferenceInputs {
   StereoCalibration calibration;                  // at this image size, shared by the batch
 };
 
-// Runs under NoGradGuard, in eval mode, on the bundle's device.
+// Where InferPairs spent its time (milliseconds, wall clock). On a CUDA device the stages
+// are separated by device synchronisations, only when timings are asked for.
+struct InferTimings {
+  double networks_ms = 0;  // the transform and FeatNet on both images
+  double matching_ms = 0;  // dense soft matching and stereo back-projection
+  double ransac_ms = 0;    // RANSAC and the weighted SVD pose (classical matching included
+                           // for transnet-surf)
+};
+
+// Runs under NoGradGuard, in eval mode, on the bundle's device. `timings` may be null.
 StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
                                                 const PairInferenceInputs& inputs,
                                                 const NoctuaConfig& config,
-                                                const RansacOptions& ransac);
+                                                const RansacOptions& ransac,
+                                                InferTimings* timings = nullptr);
 
 }  // namespace noctua
 

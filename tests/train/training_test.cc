@@ -2,6 +2,7 @@
 // exactly the parameters its stage trains; a short seeded FeatNet training lowers the pose
 // error of the pairs it trains on; a trained bundle round-trips through a checkpoint bit for
 // bit.
+#include <chrono>
 #include <cmath>
 #include <set>
 
@@ -16,6 +17,7 @@
 #include "core/localize/localizer.h"
 #include "core/train/figure.h"
 #include "core/train/local_trainer.h"
+#include "core/train/pair_inference.h"
 #include "core/train/model_bundle.h"
 #include "core/train/module_state.h"
 #include "core/train/training_step.h"
@@ -222,6 +224,40 @@ TEST(TrainingModesTest, PairFigureLaysOutTheImagesOfThePair) {
     EXPECT_EQ(RenderPairFigure(*sift, *batch, f.config).status().code(),
               StatusCode::kFailedPrecondition);
   }
+}
+
+// InferPairs charges its time to networks, matching and RANSAC; together they fit inside the
+// call's own wall time, and asking for them does not change the result.
+TEST(TrainingModesTest, InferPairsReportsItsStages) {
+  Fixture f = Load();
+  LoaderOptions lo = f.config.data.loader;
+  lo.shuffle = false;
+  auto loader = PairLoader::Create(f.dataset, f.manifest.test, lo, f.config.data.sgbm);
+  ASSERT_TRUE(loader.ok()) << loader.status();
+  auto batch = (*loader)->Read({0});
+  ASSERT_TRUE(batch.ok()) << batch.status();
+  StatusOr<ModelBundle> bundle = CreateModelBundle(Method::kJoint, f.config, at::kCPU, false, 4);
+  ASSERT_TRUE(bundle.ok()) << bundle.status();
+  PairInferenceInputs in;
+  in.source_left = batch->source_left;
+  in.target_left = batch->target_left;
+  in.source_disparity = batch->source_disparity;
+  in.target_disparity = batch->target_disparity;
+  in.calibration = f.dataset.calibration.stereo;
+  InferTimings t;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto timed = InferPairs(*bundle, in, f.config, f.config.ransac, &t);
+  const double wall = std::chrono::duration<double, std::milli>(
+      std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE(timed.ok()) << timed.status();
+  EXPECT_GT(t.networks_ms, 0.0);
+  EXPECT_GT(t.matching_ms, 0.0);
+  EXPECT_GT(t.ransac_ms, 0.0);
+  EXPECT_LE(t.networks_ms + t.matching_ms + t.ransac_ms, wall + 1e-6);
+  auto untimed = InferPairs(*bundle, in, f.config, f.config.ransac);
+  ASSERT_TRUE(untimed.ok()) << untimed.status();
+  EXPECT_EQ((*timed)[0].inliers, (*untimed)[0].inliers);
+  EXPECT_EQ((*timed)[0].T_target_source.se3().Matrix(), (*untimed)[0].T_target_source.se3().Matrix());
 }
 
 }  // namespace
