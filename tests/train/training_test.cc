@@ -153,37 +153,58 @@ TEST(TrainingModesTest, BundleRoundTripsThroughACheckpointBitForBit) {
 }
 
 // The gradient reaches the pose through matching, back-projection and the weighted SVD: a
-// seeded FeatNet trained for a few dozen steps on two fixed pairs lowers their pose loss
-// (the SVD pose error against the ground truth) well below where it started.
-TEST(TrainingModesTest, ShortSeededFeatNetTrainingLowersThePoseError) {
+// seeded FeatNet trained for a few dozen steps on 12 training pairs lowers the pose loss (the
+// SVD pose error against the ground truth) of 8 held-out pairs it never trained on (the
+// tail of the train split, as the local harness validates) well below its initialisation's.
+TEST(TrainingModesTest, ShortSeededFeatNetTrainingLowersHeldOutPoseError) {
   Fixture f = Load();
   f.config.train.learning_rate = 1e-3;
   f.config.train.outlier_tolerance = 1000.0;  // see above: 12 keypoints at 64 x 48
   f.config.train.min_inliers = 3;
   LoaderOptions lo = f.config.data.loader;
-  lo.batch_size = 2;
   lo.shuffle = false;
   auto loader = PairLoader::Create(f.dataset, f.manifest.train, lo, f.config.data.sgbm);
   ASSERT_TRUE(loader.ok()) << loader.status();
-  auto batch = (*loader)->Next();
-  ASSERT_TRUE(batch.ok() && batch->has_value()) << batch.status();
+  ASSERT_GE((*loader)->num_samples(), 20u);
+  std::vector<PairBatch> train_batches, held_out;
+  for (size_t first : {0, 4, 8}) {
+    auto b = (*loader)->Read({first, first + 1, first + 2, first + 3});
+    ASSERT_TRUE(b.ok()) << b.status();
+    train_batches.push_back(std::move(*b));
+  }
+  const size_t n = (*loader)->num_samples();
+  for (size_t first : {n - 8, n - 4}) {
+    auto b = (*loader)->Read({first, first + 1, first + 2, first + 3});
+    ASSERT_TRUE(b.ok()) << b.status();
+    held_out.push_back(std::move(*b));
+  }
   StatusOr<ModelBundle> bundle = CreateModelBundle(Method::kFeatNet, f.config, at::kCPU, true, 9);
   ASSERT_TRUE(bundle.ok()) << bundle.status();
   StatusOr<std::unique_ptr<StageTrainer>> t = StageTrainer::Create(&*bundle, 0, f.config);
   ASSERT_TRUE(t.ok()) << t.status();
-  std::vector<double> pose;
-  for (int step = 0; step < 30; ++step) {
+  auto held_out_pose = [&]() {
+    double sum = 0;
+    for (const PairBatch& b : held_out) {
+      (*t)->ZeroGrad();  // the losses only; the gradient is discarded
+      StatusOr<StepLosses> l = (*t)->ForwardBackward(b, /*pose_enabled=*/true);
+      EXPECT_TRUE(l.ok() && l->terms.count("pose")) << l.status();
+      sum += l.ok() && l->terms.count("pose") ? l->terms.at("pose") : INFINITY;
+    }
     (*t)->ZeroGrad();
-    StatusOr<StepLosses> l = (*t)->ForwardBackward(**batch, /*pose_enabled=*/true);
+    return sum / static_cast<double>(held_out.size());
+  };
+  const double before = held_out_pose();
+  for (int step = 0; step < 36; ++step) {
+    (*t)->ZeroGrad();
+    StatusOr<StepLosses> l =
+        (*t)->ForwardBackward(train_batches[step % train_batches.size()], /*pose_enabled=*/true);
     ASSERT_TRUE(l.ok()) << l.status();
-    ASSERT_TRUE(l->terms.count("pose")) << "step " << step << ": no usable pair";
-    pose.push_back(l->terms.at("pose"));
+    ASSERT_TRUE(l->has_gradient) << "step " << step << ": no usable pair";
     (*t)->Step();
   }
-  const double first = pose.front();
-  const double last3 = (pose[pose.size() - 1] + pose[pose.size() - 2] + pose[pose.size() - 3]) / 3;
-  std::printf("featnet pose loss: first %.4f, mean of the last three %.4f\n", first, last3);
-  EXPECT_LT(last3, 0.5 * first);
+  const double after = held_out_pose();
+  std::printf("featnet held-out pose loss: initial %.4f, after 36 steps %.4f\n", before, after);
+  EXPECT_LT(after, 0.5 * before);
 }
 
 // Figure 4: a 3 x 3 grid of W x H tiles; the source tile holds the source image's pixels
