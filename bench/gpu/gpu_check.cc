@@ -77,18 +77,6 @@ double PeakMiB(const at::Device& d) {
   return -1;
 }
 
-StatusOr<StereoCalibration> CalibrationOf(const PairBatch& b) {
-  at::Tensor c = b.calibration.to(at::kCPU, at::kDouble).contiguous();
-  auto a = c.accessor<double, 2>();
-  StereoCalibration out;
-  out.fu = a[0][0];
-  out.fv = a[0][1];
-  out.cu = a[0][2];
-  out.cv = a[0][3];
-  out.baseline = a[0][4];
-  return out;
-}
-
 struct StepResult {
   StepLosses losses;
   std::vector<at::Tensor> grads;  // on the CPU, float64
@@ -153,7 +141,8 @@ nlohmann::json InferParity(const NoctuaConfig& config, const at::Device& device,
     in.target_left = batch.target_left;
     in.source_disparity = batch.source_disparity;
     in.target_disparity = batch.target_disparity;
-    StatusOr<StereoCalibration> calib = CalibrationOf(batch);
+    StatusOr<StereoCalibration> calib = BatchCalibration(batch.calibration);
+    if (!calib.ok()) return {{"error", calib.status().ToString()}};
     in.calibration = *calib;
     StatusOr<std::vector<PairInference>> r = InferPairs(*bundle, in, config, config.ransac);
     if (!r.ok()) return {{"error", r.status().ToString()}};

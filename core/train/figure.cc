@@ -10,21 +10,11 @@
 #include <torch/utils.h>
 
 #include "core/train/pair_inference.h"
+#include "core/train/tensor_mat.h"
+#include "core/train/training_step.h"
 
 namespace noctua {
 namespace {
-
-// (3, H, W) RGB in [0, 1] -> 8-bit RGB.
-cv::Mat Rgb8(const at::Tensor& chw) {
-  at::Tensor hwc = (chw.detach().to(at::kCPU, at::kFloat).clamp(0, 1) * 255.0)
-                       .round()
-                       .to(at::kByte)
-                       .permute({1, 2, 0})
-                       .contiguous();
-  cv::Mat m(static_cast<int>(hwc.size(0)), static_cast<int>(hwc.size(1)), CV_8UC3);
-  std::memcpy(m.data, hwc.data_ptr(), static_cast<size_t>(hwc.numel()));
-  return m;
-}
 
 // (H, W) -> heat map (min..max stretched), RGB.
 cv::Mat Heat(const at::Tensor& hw) {
@@ -78,13 +68,7 @@ StatusOr<Image> RenderPairFigure(ModelBundle& bundle, const PairBatch& batch,
   in.target_left = batch.target_left.narrow(0, i, 1);
   in.source_disparity = batch.source_disparity.narrow(0, i, 1);
   in.target_disparity = batch.target_disparity.narrow(0, i, 1);
-  at::Tensor c = batch.calibration.to(at::kCPU, at::kDouble).contiguous();
-  auto a = c.accessor<double, 2>();
-  in.calibration.fu = a[i][0];
-  in.calibration.fv = a[i][1];
-  in.calibration.cu = a[i][2];
-  in.calibration.cv = a[i][3];
-  in.calibration.baseline = a[i][4];
+  NOCTUA_ASSIGN_OR_RETURN(in.calibration, BatchCalibration(batch.calibration.narrow(0, i, 1)));
   NOCTUA_ASSIGN_OR_RETURN(std::vector<PairInference> r,
                           InferPairs(bundle, in, config, config.ransac));
 
@@ -95,10 +79,10 @@ StatusOr<Image> RenderPairFigure(ModelBundle& bundle, const PairBatch& batch,
     Label(tile, label);
     tile.copyTo(canvas(cv::Rect(col * w, row * h, w, h)));
   };
-  place(Rgb8(src[0]), 0, 0, "source (day)");
-  place(Rgb8(tgt[0]), 0, 1, "target (night)");
+  place(TensorToMat8(src[0]), 0, 0, "source (day)");
+  place(TensorToMat8(tgt[0]), 0, 1, "target (night)");
   const bool transformed = bundle.info().transform != ImageTransform::kNone;
-  place(Rgb8(f.target_input[0].expand({3, h, w})), 0, 2,
+  place(TensorToMat8(f.target_input[0].expand({3, h, w})), 0, 2,
         transformed ? "target, transformed" : "target (no transform)");
   place(Heat(f.source.scores[0][0]), 1, 0, "source scores");
   place(Heat(f.target.scores[0][0]), 1, 1, "target scores");
@@ -106,8 +90,8 @@ StatusOr<Image> RenderPairFigure(ModelBundle& bundle, const PairBatch& batch,
 
   // Row 3: the pair side by side with the matches.
   cv::Mat pair_row = canvas(cv::Rect(0, 2 * h, 2 * w, h));
-  Rgb8(src[0]).copyTo(pair_row(cv::Rect(0, 0, w, h)));
-  Rgb8(tgt[0]).copyTo(pair_row(cv::Rect(w, 0, w, h)));
+  TensorToMat8(src[0]).copyTo(pair_row(cv::Rect(0, 0, w, h)));
+  TensorToMat8(tgt[0]).copyTo(pair_row(cv::Rect(w, 0, w, h)));
   const PairInference& m = r[0];
   const size_t n = m.source_points.size();
   const size_t stride = std::max<size_t>(1, n / static_cast<size_t>(std::max(1, options.max_lines)));

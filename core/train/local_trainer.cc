@@ -52,18 +52,6 @@ class TrainLog {
   std::ofstream out_;
 };
 
-StatusOr<StereoCalibration> CalibrationOf(const PairBatch& b) {
-  at::Tensor c = b.calibration.to(at::kCPU, at::kDouble).contiguous();
-  auto a = c.accessor<double, 2>();
-  StereoCalibration out;
-  out.fu = a[0][0];
-  out.fv = a[0][1];
-  out.cu = a[0][2];
-  out.cv = a[0][3];
-  out.baseline = a[0][4];
-  return out;
-}
-
 // Localizes every validation pair with RANSAC and summarises the path errors.
 StatusOr<PathErrorSummary> Validate(ModelBundle& bundle, PairLoader& loader,
                                     const NoctuaConfig& config, const CameraMounting& mount) {
@@ -77,7 +65,7 @@ StatusOr<PathErrorSummary> Validate(ModelBundle& bundle, PairLoader& loader,
     in.target_left = batch->target_left;
     in.source_disparity = batch->source_disparity;
     in.target_disparity = batch->target_disparity;
-    NOCTUA_ASSIGN_OR_RETURN(in.calibration, CalibrationOf(*batch));
+    NOCTUA_ASSIGN_OR_RETURN(in.calibration, BatchCalibration(batch->calibration));
     NOCTUA_ASSIGN_OR_RETURN(std::vector<PairInference> r,
                             InferPairs(bundle, in, config, config.ransac));
     for (size_t i = 0; i < r.size(); ++i) {

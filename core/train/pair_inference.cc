@@ -10,28 +10,10 @@
 
 #include "core/features/classical_localizer.h"
 #include "core/models/pair_pipeline.h"
+#include "core/train/tensor_mat.h"
 
 namespace noctua {
 namespace {
-
-// (3, H, W) RGB [0, 1] -> 8-bit 3-channel cv::Mat.
-cv::Mat ToMat8(const at::Tensor& chw) {
-  at::Tensor hwc = (chw.detach().to(at::kCPU, at::kFloat).clamp(0, 1) * 255.0)
-                       .round()
-                       .to(at::kByte)
-                       .permute({1, 2, 0})
-                       .contiguous();
-  cv::Mat m(static_cast<int>(hwc.size(0)), static_cast<int>(hwc.size(1)), CV_8UC3);
-  std::memcpy(m.data, hwc.data_ptr(), static_cast<size_t>(hwc.numel()));
-  return m;
-}
-
-cv::Mat ToMatF(const at::Tensor& hw) {
-  at::Tensor c = hw.detach().to(at::kCPU, at::kFloat).contiguous();
-  cv::Mat m(static_cast<int>(c.size(0)), static_cast<int>(c.size(1)), CV_32FC1);
-  std::memcpy(m.data, c.data_ptr(), static_cast<size_t>(c.numel()) * sizeof(float));
-  return m;
-}
 
 // transnet-surf: TransNet output of the target, then the classical SURF pipeline with the
 // disparities given (the right images are not needed when disparity is known).
@@ -44,12 +26,12 @@ StatusOr<std::vector<PairInference>> InferSurf(const PairForward& f, const PairI
   std::vector<PairInference> out;
   for (int64_t i = 0; i < in.source_left.size(0); ++i) {
     ClassicalStereoFrame s, t;
-    s.left = ToMat8(f.source_input[i]);
-    t.left = ToMat8(f.target_input[i]);
+    s.left = TensorToMat8(f.source_input[i]);
+    t.left = TensorToMat8(f.target_input[i]);
     s.right = s.left;  // unused: disparity is given
     t.right = t.left;
-    s.disparity = ToMatF(in.source_disparity[i]);
-    t.disparity = ToMatF(in.target_disparity[i]);
+    s.disparity = TensorToMatF(in.source_disparity[i]);
+    t.disparity = TensorToMatF(in.target_disparity[i]);
     NOCTUA_ASSIGN_OR_RETURN(ClassicalLocalization r,
                             LocalizeClassical(s, t, camera, ClassicalMethod::kSurf,
                                               config.features.classical, ransac));

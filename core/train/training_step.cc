@@ -17,7 +17,8 @@ void SetRequiresGrad(const std::vector<at::Tensor>& params, bool on) {
   }
 }
 
-// The calibration of a batch: every row must be the same camera.
+}  // namespace
+
 StatusOr<StereoCalibration> BatchCalibration(const at::Tensor& calib) {
   if (!calib.defined() || calib.dim() != 2 || calib.size(1) != 5 || calib.size(0) < 1) {
     return InvalidArgumentError("batch calibration must be (N, 5)");
@@ -36,8 +37,6 @@ StatusOr<StereoCalibration> BatchCalibration(const at::Tensor& calib) {
   NOCTUA_RETURN_IF_ERROR(out.Validate().WithContext("batch"));
   return out;
 }
-
-}  // namespace
 
 StatusOr<std::unique_ptr<StageTrainer>> StageTrainer::Create(ModelBundle* bundle, int stage,
                                                              const NoctuaConfig& config) {

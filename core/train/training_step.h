@@ -28,6 +28,10 @@ struct StepLosses {
   bool has_gradient = false;  // false: nothing to learn from this batch (no usable pair)
 };
 
+// The calibration of a batch (PairBatch::calibration, N x 5): INVALID_ARGUMENT unless every
+// row is the same valid camera.
+StatusOr<StereoCalibration> BatchCalibration(const at::Tensor& calibration);
+
 class StageTrainer {
  public:
   // `bundle` must outlive the trainer. Freezes what the stage does not train (requires_grad
