@@ -84,7 +84,8 @@ void AddTrainCommand(CLI::App* app, const CommonFlags* common, std::function<int
   cmd->add_option("--resume", f->options.resume,
                   "Checkpoint to continue from; 'auto' = the latest in --out");
   cmd->add_option("--pretrained-featnet", f->options.pretrained_featnet,
-                  "Checkpoint of a trained featnet (transnet and colourspace methods)");
+                  "Checkpoint of a trained featnet (transnet and colourspace methods; "
+                  "transnet-after-featnet then skips its FeatNet stage)");
   cmd->add_option("--device", f->options.device, "cpu, cuda or cuda:N")->capture_default_str();
   cmd->add_option("--max-steps", f->options.max_steps,
                   "Optimiser steps per stage (0: train.epochs full epochs)")

@@ -24,6 +24,8 @@ pkgs=(
   yamllint shellcheck python3-yaml debootstrap
   # tools/cuda-compile-check.sh: fetches PyPI's CUDA libtorch 2.11 and unpacks its headers
   unzip python3-pip
+  # tools/results/report.py: error distributions and loss curves (docs/results.md)
+  python3-matplotlib
 )
 # shellcheck disable=SC2206
 pkgs+=(${NOCTUA_DEPS_EXTRA:-})

@@ -185,7 +185,15 @@ StatusOr<std::string> TrainLocal(Method method, const NoctuaConfig& config_in,
     return WriteCheckpoint(path, ck);
   };
 
-  const int first_stage = resume ? static_cast<int>(resume->meta.stage) : 0;
+  // A multi-stage method whose first stage trains only FeatNet (transnet-after-featnet) starts
+  // from a given pretrained FeatNet at its next stage: that FeatNet is the first stage's result.
+  int first_stage = resume ? static_cast<int>(resume->meta.stage) : 0;
+  if (!resume && !opt.pretrained_featnet.empty() && info.num_stages > 1 &&
+      info.stages[0].train_featnet && !info.stages[0].train_transform) {
+    first_stage = 1;
+    spdlog::info("{}: stage 1/{} (FeatNet) taken from --pretrained-featnet", info.name,
+                 info.num_stages);
+  }
   for (int stage = first_stage; stage < info.num_stages; ++stage) {
     NOCTUA_ASSIGN_OR_RETURN(std::unique_ptr<StageTrainer> trainer,
                             StageTrainer::Create(&bundle, stage, config));

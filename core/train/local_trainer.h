@@ -27,7 +27,9 @@ struct LocalTrainOptions {
   std::string manifest;            // its manifest; training uses the train split
   std::string out_dir;             // checkpoints and the training log
   std::string resume;              // a checkpoint to continue from; "auto": out_dir's latest
-  std::string pretrained_featnet;  // checkpoint of a trained featnet (transnet, colourspace)
+  // Checkpoint of a trained featnet: required by transnet and the colourspace rows; for
+  // transnet-after-featnet it replaces the first (FeatNet) stage, which is then skipped.
+  std::string pretrained_featnet;
   std::string device = "cpu";
   int64_t max_steps = 0;           // per stage; 0: train.epochs full epochs
   int64_t checkpoint_every = 100;  // optimiser steps between checkpoints
