@@ -34,6 +34,7 @@ objects=(
   worker/CMakeFiles/noctua_worker.dir/rpc_store.cc.o
   worker/CMakeFiles/noctua_worker.dir/grad_reducer.cc.o
   core/train/CMakeFiles/noctua_checkpoint.dir/module_state.cc.o
+  core/models/CMakeFiles/noctua_models.dir/autocast.cc.o
   core/models/CMakeFiles/noctua_models.dir/featnet.cc.o
   core/models/CMakeFiles/noctua_models.dir/soft_matcher.cc.o
   core/train/CMakeFiles/noctua_train.dir/training_step.cc.o

@@ -1,9 +1,11 @@
 #include "core/models/featnet.h"
 
+#include <optional>
 #include <string>
 
 #include <ATen/ATen.h>
 
+#include "core/models/autocast.h"
 #include "core/models/feature_ops.h"
 
 namespace noctua {
@@ -66,6 +68,17 @@ FeatNetOutput FeatNetImpl::forward(const at::Tensor& x) {
   FeatNetOutput out;
   out.detector = detector_->forward(e);
   at::Tensor s = score_decoder_->forward(e);
+  // Under bf16 autocast (core/models/autocast.h) only the convolutions above run in bf16: the
+  // heads below (sub-pixel keypoints, scores, the descriptors the ZNCC matcher compares) run
+  // in float32 on float32 copies.
+  std::optional<AutocastScope> float32;
+  if (AutocastEnabled()) {
+    float32.emplace(false);
+    auto f = [](const at::Tensor& t) { return t.to(at::kFloat); };
+    out.detector = f(out.detector);
+    s = f(s);
+    e = Vgg16Taps{f(e.relu1_2), f(e.relu2_2), f(e.relu3_3), f(e.relu4_3), e.relu5_3};
+  }
   if (score_ == ScoreActivation::kSigmoid) {
     out.scores = at::sigmoid(s);
   } else {

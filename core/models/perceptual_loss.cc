@@ -1,9 +1,12 @@
 #include "core/models/perceptual_loss.h"
 
+#include <optional>
+
 #include <c10/core/GradMode.h>
 #include <ATen/ATen.h>
 #include <fmt/format.h>
 
+#include "core/models/autocast.h"
 #include "core/models/tensor_checks.h"
 
 namespace noctua {
@@ -98,6 +101,16 @@ StatusOr<PerceptualLosses> ComputePerceptualLosses(LossNetworkImpl& net,
       c10::NoGradGuard no_grad;
       content = net.forward(target);
       style = net.forward(source);
+    }
+    // Under bf16 autocast the loss network's convolutions ran in bf16; Gram matrices and
+    // differences of near-equal features need float32.
+    std::optional<AutocastScope> float32;
+    if (AutocastEnabled()) {
+      float32.emplace(false);
+      auto f = [](const at::Tensor& t) { return t.defined() ? t.to(at::kFloat) : t; };
+      for (Vgg16Taps* t : {&out, &content, &style}) {
+        *t = Vgg16Taps{f(t->relu1_2), f(t->relu2_2), f(t->relu3_3), f(t->relu4_3), f(t->relu5_3)};
+      }
     }
     PerceptualLosses losses;
     NOCTUA_ASSIGN_OR_RETURN(losses.content, ContentLoss(out, content));

@@ -12,9 +12,12 @@ InstanceNormImpl::InstanceNormImpl(int64_t channels) {
 }
 
 at::Tensor InstanceNormImpl::forward(const at::Tensor& x) {
-  return at::instance_norm(x, weight, bias, /*running_mean=*/{}, /*running_var=*/{},
-                           /*use_input_stats=*/true, /*momentum=*/0.1, /*eps=*/1e-5,
-                           /*cudnn_enabled=*/false);
+  // Statistics in float32 also under bf16 autocast (core/models/autocast.h).
+  const at::Tensor xf = x.scalar_type() == at::kFloat ? x : x.to(at::kFloat);
+  at::Tensor y = at::instance_norm(xf, weight, bias, /*running_mean=*/{}, /*running_var=*/{},
+                                   /*use_input_stats=*/true, /*momentum=*/0.1, /*eps=*/1e-5,
+                                   /*cudnn_enabled=*/false);
+  return y.scalar_type() == x.scalar_type() ? y : y.to(x.scalar_type());
 }
 
 ReflectConvImpl::ReflectConvImpl(int64_t in, int64_t out, int64_t kernel, int64_t stride)
@@ -61,6 +64,7 @@ at::Tensor TransNetImpl::forward(const at::Tensor& x) {
   h = at::upsample_nearest2d(h, {h.size(2) * 2, h.size(3) * 2});
   h = at::relu(up2_in_->forward(up2_->forward(h)));
   h = out_->forward(h);
+  if (h.scalar_type() != at::kFloat) h = h.to(at::kFloat);  // bf16 autocast: images in float32
   return output_ == TransNetOutput::kClamp ? at::clamp(h, 0.0, 1.0) : at::sigmoid(h);
 }
 

@@ -46,6 +46,10 @@ Status TrainOptions::Validate() const {
   if (!std::isfinite(match_temperature) || match_temperature <= 0) {
     return InvalidArgumentError("train.match_temperature: must be finite and > 0");
   }
+  if (precision != "float32" && precision != "bf16") {
+    return InvalidArgumentError(
+        "train.precision: must be \"float32\" or \"bf16\" (got \"" + precision + "\")");
+  }
   return Status::Ok();
 }
 
@@ -61,6 +65,8 @@ void TrainOptions::VisitFields(FieldVisitor& v) {
           "ground-truth outlier rejection: planar vehicle-frame error (m)");
   v.Field("min_inliers", min_inliers, "skip a pair with fewer ground-truth inliers");
   v.Field("match_temperature", match_temperature, "soft-matcher softmax temperature tau");
+  v.Field("precision", precision,
+          "float32, or bf16: autocast the networks' convolutions on CUDA (rest float32)");
   v.Field("seed", seed, "seed for initialisation and shuffling");
 }
 

@@ -5,6 +5,7 @@
 #define NOCTUA_CORE_TRAIN_TRAIN_OPTIONS_H_
 
 #include <cstdint>
+#include <string>
 
 #include "core/util/fields.h"
 #include "core/util/status.h"
@@ -31,6 +32,9 @@ struct TrainOptions {
   double outlier_tolerance = 3.0; // training outlier rejection: planar vehicle-frame error (m)
   int min_inliers = 6;            // fewer ground-truth inliers: the pair is skipped
   double match_temperature = 100.0;  // tau of the soft matcher (public: 1 / 0.01)
+  // "float32", or "bf16": bf16 autocast for the networks' convolutions on CUDA (heads,
+  // matching, geometry, SVD and loss reductions stay float32; core/models/autocast.h).
+  std::string precision = "float32";
   int64_t seed = 0;
 
   Status Validate() const;

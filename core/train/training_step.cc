@@ -1,10 +1,13 @@
 #include "core/train/training_step.h"
 
+#include <optional>
+
 #include <ATen/ATen.h>
 #include <fmt/format.h>
 #include <torch/nn/utils/clip_grad.h>
 
 #include "core/features/dense_surf_torch.h"
+#include "core/models/autocast.h"
 #include "core/models/pair_pipeline.h"
 
 namespace noctua {
@@ -92,6 +95,10 @@ StatusOr<StepLosses> StageTrainer::ForwardBackward(const PairBatch& batch, bool 
   const at::Tensor src = batch.source_left.to(dev);
   const at::Tensor tgt = batch.target_left.to(dev);
   bundle_->SetTraining(true);
+  // bf16 autocast covers the networks (and the loss network); the models return float32
+  // heads and images, and the matcher, geometry and SVD below run outside the scope.
+  std::optional<AutocastScope> bf16;
+  if (config_.train.precision == "bf16" && dev.is_cuda()) bf16.emplace(true);
   NOCTUA_ASSIGN_OR_RETURN(PairForward f, ForwardPair(*bundle_, src, tgt, features));
 
   const auto& w = config_.train.weights;
@@ -116,6 +123,7 @@ StatusOr<StepLosses> StageTrainer::ForwardBackward(const PairBatch& batch, bool 
     }
     any = true;
   }
+  bf16.reset();
   if (L.surf) {
     if (!f.transformed.defined()) return FailedPreconditionError("the SURF loss needs TransNet");
     NOCTUA_ASSIGN_OR_RETURN(DenseSurfLoss d,

@@ -4,7 +4,9 @@
 // bit.
 #include <chrono>
 #include <cmath>
+#include <fstream>
 #include <set>
+#include <string>
 
 #include <ATen/ATen.h>
 #include <gtest/gtest.h>
@@ -15,6 +17,7 @@
 #include "core/data/utias_layout.h"
 #include "core/localize/evaluation.h"
 #include "core/localize/localizer.h"
+#include "core/train/checkpoint.h"
 #include "core/train/figure.h"
 #include "core/train/local_trainer.h"
 #include "core/train/pair_inference.h"
@@ -279,6 +282,67 @@ TEST(TrainingModesTest, InferPairsReportsItsStages) {
   ASSERT_TRUE(untimed.ok()) << untimed.status();
   EXPECT_EQ((*timed)[0].inliers, (*untimed)[0].inliers);
   EXPECT_EQ((*timed)[0].T_target_source.se3().Matrix(), (*untimed)[0].T_target_source.se3().Matrix());
+}
+
+// transnet-after-featnet with --pretrained-featnet: the FeatNet stage is not trained again.
+// Only stage 2 (TransNet through the frozen FeatNet) runs, and the final checkpoint carries
+// the pretrained FeatNet's parameters unchanged.
+TEST(LocalTrainerTest, TransNetAfterFeatNetTakesItsFeatNetStageFromThePretrainedCheckpoint) {
+  Fixture f = Load();
+  f.config.train.outlier_tolerance = 1000.0;
+  f.config.train.min_inliers = 3;
+  f.config.train.learning_rate = 1e-3;
+  const auto& tiny = GetTinyDataset();
+  const std::string dir = ::testing::TempDir() + "/noctua-stage-skip";
+  LocalTrainOptions o;
+  o.data_dir = tiny.root;
+  o.manifest = tiny.manifest;
+  o.max_steps = 2;
+  o.validation_pairs = 0;
+  o.out_dir = dir + "/featnet";
+  StatusOr<std::string> featnet = TrainLocal(Method::kFeatNet, f.config, o, {});
+  ASSERT_TRUE(featnet.ok()) << featnet.status();
+  o.out_dir = dir + "/tn";
+  o.pretrained_featnet = *featnet;
+  StatusOr<std::string> tn = TrainLocal(Method::kTransNetAfterFeatNet, f.config, o, {});
+  ASSERT_TRUE(tn.ok()) << tn.status();
+  EXPECT_FALSE(std::ifstream(dir + "/tn/stage0.ckpt").good()) << "the FeatNet stage ran again";
+
+  StatusOr<Checkpoint> a = ReadCheckpoint(*featnet), b = ReadCheckpoint(*tn);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(b->meta.stage, 1);
+  int featnet_params = 0, transnet_moved = 0;
+  for (const auto& [name, t] : a->tensors) {
+    if (name.rfind("featnet.", 0) != 0 || name.find("running_") != std::string::npos ||
+        name.find("num_batches") != std::string::npos) {
+      continue;  // batch-norm statistics follow the data even in a frozen network
+    }
+    ASSERT_TRUE(b->tensors.count(name)) << name;
+    EXPECT_TRUE(at::equal(t, b->tensors.at(name))) << name << " changed";
+    ++featnet_params;
+  }
+  EXPECT_GT(featnet_params, 20);
+  // And TransNet did train: its parameters differ from a fresh bundle's of the same seed.
+  StatusOr<ModelBundle> fresh = CreateModelBundle(Method::kTransNetAfterFeatNet, f.config,
+                                                  at::kCPU, true, f.config.train.seed);
+  ASSERT_TRUE(fresh.ok()) << fresh.status();
+  Checkpoint init;
+  SaveBundle(*fresh, &init);
+  for (const auto& [name, t] : init.tensors) {
+    if (name.rfind("transnet.", 0) == 0 && b->tensors.count(name) &&
+        !at::equal(t, b->tensors.at(name))) {
+      ++transnet_moved;
+    }
+  }
+  EXPECT_GT(transnet_moved, 0);
+  std::ifstream log(dir + "/tn/train_log.jsonl");
+  std::string line;
+  int lines = 0;
+  while (std::getline(log, line)) {
+    ++lines;
+    EXPECT_NE(line.find("\"stage\":1"), std::string::npos) << line;
+  }
+  EXPECT_EQ(lines, 2);
 }
 
 }  // namespace

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # One GPU measurement campaign (docs/gpu.md), run on the GPU machine after tools/gpu/build.sh:
 #   tools/gpu/campaign.sh BUILD_DIR OUT_DIR [SECTIONS]
-# SECTIONS (comma-separated, default all): parity, speed, nccl, serve. Renders its own data
+# SECTIONS (comma-separated, default parity,speed,nccl,serve): parity, speed, reference, nccl,
+# serve (reference: bench/reference/joint_step.py, PyTorch eager in float32 and bf16 autocast,
+# next to Noctua's C++ joint step, same batch and size). Renders its own data
 # (nothing large travels), writes logs and JSON into OUT_DIR (at most 8 files come back).
 set -uo pipefail
 build="$1"; out="$2"; sections="${3:-parity,speed,nccl,serve}"
@@ -35,6 +37,10 @@ if has parity; then
   "$bench/gpu_check" --config "$work/small.json" --data "$work/small" --parity-tf32 \
     --manifest "$work/small/manifest.txt" --steps 5 --speed-methods featnet \
     --json "$out/parity-tf32.json" --log-level warn 2>&1 | tee "$out/parity-tf32.log"
+  # bf16 autocast on the device against float32 on the CPU: the size of the bf16 error.
+  "$bench/gpu_check" --config "$work/small.json" --data "$work/small" --set train.precision=bf16 \
+    --manifest "$work/small/manifest.txt" --steps 5 --speed-methods featnet \
+    --json "$out/parity-bf16.json" --log-level warn 2>&1 | tee "$out/parity-bf16.log"
 fi
 if has speed; then
   log "speed (512 x 384)"; world large 512 384
@@ -43,6 +49,22 @@ if has speed; then
       --manifest "$work/large/manifest.txt" --batch "$b" --steps 10 --skip-parity \
       --speed-methods "$([ "$b" = 2 ] && echo all || echo joint)" --naive-matcher \
       --json "$out/speed-b$b.json" --log-level warn 2>&1 | tee -a "$out/speed.log"
+  done
+fi
+if has reference; then
+  log "reference: PyTorch eager vs Noctua's C++ joint step (512 x 384, batch 2)"; world large 512 384
+  "$bench/gpu_check" --config "$work/large.json" --data "$work/large" \
+    --manifest "$work/large/manifest.txt" --batch 2 --steps 10 --skip-parity \
+    --speed-methods joint --json "$out/reference-noctua.json" --log-level warn 2>&1 |
+    tee "$out/reference.log"
+  "$bench/gpu_check" --config "$work/large.json" --data "$work/large" \
+    --manifest "$work/large/manifest.txt" --batch 2 --steps 10 --skip-parity \
+    --set train.precision=bf16 --speed-methods joint,featnet,transnet \
+    --json "$out/reference-noctua-bf16.json" --log-level warn 2>&1 | tee -a "$out/reference.log"
+  for amp in none bf16; do
+    python3 "$(dirname "$0")/../../bench/reference/joint_step.py" --device cuda --width 512 \
+      --height 384 --batch 2 --steps 10 --warmup 3 --amp "$amp" \
+      --json "$out/reference-eager-$amp.json" 2>&1 | tail -n 3 | tee -a "$out/reference.log"
   done
 fi
 if has nccl; then

@@ -50,13 +50,19 @@ case "$scale" in
   small) w=128 h=96 a_frames=250 b_frames=150 train_pairs=3000 test_pairs=240 b_test_pairs=240
          batch=2 lr=1e-4 def_steps=160 ;;
   gpu)   w=256 h=192 a_frames=600 b_frames=300 train_pairs=20000 test_pairs=4000 b_test_pairs=1000
-         batch=4 lr=1e-4 def_steps=1000 ckpt_every=100 loader_workers=3 photos=false ;;
+         batch=4 lr=1e-4 def_steps=1000 ckpt_every=100 loader_workers=3 ;;
   *) echo "results: --scale must be smoke, small or gpu" >&2; exit 2 ;;
 esac
 steps="${steps:-$def_steps}"
-# The photographs come from Debian's opencv-doc; a machine without them (the GPU machine)
-# renders world A with the procedural textures only (docs/results.md records which).
-[ -d /usr/share/doc/opencv-doc/examples/data ] || photos=false
+# World A's photographs come from Debian's opencv-doc and python3-skimage, or on the GPU
+# machine from the bundle (tools/gpu/make-bundle.sh); without them it would render with the
+# procedural textures only, which the log says (docs/results.md records which was used).
+opencv_dir=/usr/share/doc/opencv-doc/examples/data
+skimage_dir=/usr/lib/python3/dist-packages/skimage/data
+if [ ! -d "$opencv_dir" ] && [ -d /opt/sys/photos/opencv ]; then
+  opencv_dir=/opt/sys/photos/opencv skimage_dir=/opt/sys/photos/skimage
+fi
+[ -d "$opencv_dir" ] || { photos=false; echo "results: no texture photographs: world A is procedural" >&2; }
 seq_csv() { seq -s, "$1" "$2"; }
 
 mkdir -p "$out"/{logs,train,eval,figures}
@@ -97,7 +103,8 @@ write_configs() {
   cat > "$out/config-A.json" <<EOF
 {
   "synth": {"width": $w, "height": $h, "runs": $a_runs, "frames": $a_frames, "seed": 11,
-            "write_depth": false, "world": {"use_photos": $photos},
+            "write_depth": false, "world": {"use_photos": $photos, "opencv_data_dir": "$opencv_dir",
+                      "skimage_data_dir": "$skimage_dir"},
             "schedule": {"first_repeat_hour": $a_first, "repeat_interval_hours": $a_step}},
   "data": {"pairs": {"train_pairs": $train_pairs, "test_pairs": $test_pairs, "seed": 1,
                      "query_runs": [$(seq_csv 1 $((a_runs - 1)))], "test_runs": [$a_test]},
