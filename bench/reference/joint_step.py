@@ -20,6 +20,7 @@ Runs with Debian's python3-torch 1.13 (CPU) and with PyTorch 2.x (CUDA):
 """
 
 import argparse
+import contextlib
 import json
 import math
 import platform
@@ -82,21 +83,38 @@ class ReflectConv(nn.Module):
         return self.conv(self.pad(x))
 
 
-class TransNet(nn.Module):
-    """Johnson et al.'s network: [0, 1] RGB in, [0, 1] RGB out (sigmoid squash by default)."""
+class InstanceNorm(nn.InstanceNorm2d):
+    """Affine instance norm (eps 1e-5). float32_stats: statistics on a float32 copy, result
+    back in the input's dtype (Noctua's InstanceNormImpl under bf16 autocast)."""
 
-    def __init__(self, output="sigmoid"):
+    def __init__(self, channels, float32_stats=False):
+        super().__init__(channels, affine=True)
+        self.float32_stats = float32_stats
+
+    def forward(self, x):
+        if not self.float32_stats or x.dtype == torch.float32:
+            return super().forward(x)
+        return super().forward(x.float()).to(x.dtype)
+
+
+class TransNet(nn.Module):
+    """Johnson et al.'s network: [0, 1] RGB in, [0, 1] RGB out (sigmoid squash by default).
+    float32_io: instance-norm statistics and the output squash in float32 (Noctua's bf16)."""
+
+    def __init__(self, output="sigmoid", float32_io=False):
         super().__init__()
         self.output = output
-        self.conv1, self.in1 = ReflectConv(3, 32, 9), nn.InstanceNorm2d(32, affine=True)
-        self.conv2, self.in2 = ReflectConv(32, 64, 3, 2), nn.InstanceNorm2d(64, affine=True)
-        self.conv3, self.in3 = ReflectConv(64, 128, 3, 2), nn.InstanceNorm2d(128, affine=True)
+        self.float32_io = float32_io
+        norm = lambda c: InstanceNorm(c, float32_io)
+        self.conv1, self.in1 = ReflectConv(3, 32, 9), norm(32)
+        self.conv2, self.in2 = ReflectConv(32, 64, 3, 2), norm(64)
+        self.conv3, self.in3 = ReflectConv(64, 128, 3, 2), norm(128)
         self.res_conv_a = nn.ModuleList([ReflectConv(128, 128, 3) for _ in range(5)])
-        self.res_in_a = nn.ModuleList([nn.InstanceNorm2d(128, affine=True) for _ in range(5)])
+        self.res_in_a = nn.ModuleList([norm(128) for _ in range(5)])
         self.res_conv_b = nn.ModuleList([ReflectConv(128, 128, 3) for _ in range(5)])
-        self.res_in_b = nn.ModuleList([nn.InstanceNorm2d(128, affine=True) for _ in range(5)])
-        self.up1, self.up1_in = ReflectConv(128, 64, 3), nn.InstanceNorm2d(64, affine=True)
-        self.up2, self.up2_in = ReflectConv(64, 32, 3), nn.InstanceNorm2d(32, affine=True)
+        self.res_in_b = nn.ModuleList([norm(128) for _ in range(5)])
+        self.up1, self.up1_in = ReflectConv(128, 64, 3), norm(64)
+        self.up2, self.up2_in = ReflectConv(64, 32, 3), norm(32)
         self.out = ReflectConv(32, 3, 9)
 
     def forward(self, x):
@@ -110,6 +128,8 @@ class TransNet(nn.Module):
         h = F.interpolate(h, size=(h.shape[2] * 2, h.shape[3] * 2), mode="nearest")
         h = F.relu(self.up2_in(self.up2(h)))
         h = self.out(h)
+        if self.float32_io:
+            h = h.float()
         return torch.clamp(h, 0.0, 1.0) if self.output == "clamp" else torch.sigmoid(h)
 
 
@@ -217,10 +237,14 @@ class FeatNetDecoder(nn.Module):
 
 
 class FeatNet(nn.Module):
-    """VGG16 encoder (e1..e5), detector and score decoders; dense 960-d descriptors."""
+    """VGG16 encoder (e1..e5), detector and score decoders; dense 960-d descriptors.
+    float32_heads: the heads (sigmoid scores, the descriptor resizes and concatenation) run
+    in float32 on float32 copies of the decoder outputs and e1..e4, autocast off (Noctua's
+    FeatNetImpl::forward under bf16)."""
 
-    def __init__(self, seed=MODEL_SEED):
+    def __init__(self, seed=MODEL_SEED, float32_heads=False):
         super().__init__()
+        self.float32_heads = float32_heads
         self.encoder = Vgg16Features(5)
         kaiming_init_vgg(self.encoder, seed, fan_in=False)
         self.detector = FeatNetDecoder()
@@ -230,9 +254,18 @@ class FeatNet(nn.Module):
         H, W = x.shape[2], x.shape[3]
         taps = self.encoder(x)
         detector = self.detector(taps)
-        scores = torch.sigmoid(self.score(taps))  # models.featnet_score = sigmoid
+        logits = self.score(taps)
+        if self.float32_heads and detector.dtype != torch.float32:
+            with torch.autocast(device_type=x.device.type, enabled=False):
+                return self._heads(detector.float(), logits.float(),
+                                   [t.float() for t in taps[:4]], H, W)
+        return self._heads(detector, logits, taps[:4], H, W)
+
+    @staticmethod
+    def _heads(detector, logits, e1_4, H, W):
+        scores = torch.sigmoid(logits)  # models.featnet_score = sigmoid
         dense = []
-        for t in taps[:4]:
+        for t in e1_4:
             if t.shape[2] != H or t.shape[3] != W:
                 t = F.interpolate(t, size=(H, W), mode="bilinear", align_corners=False)
             dense.append(t)
@@ -286,11 +319,16 @@ def normalise_descriptors(x, dim, eps=NORM_EPS):
 
 
 def featnet_outputs(featnet, x):
-    """FeatNetOutput: the network, keypoints (float32 geometry), sampled descriptors/scores."""
+    """FeatNetOutput: the network, keypoints (float32 geometry, autocast off), descriptors and
+    scores sampled there (under the caller's autocast, or in float32 with float32_heads)."""
     detector, scores, dense = featnet(x)
-    keypoints = cell_softmax_keypoints(detector.float())
-    kp_desc = normalise_descriptors(sample_bilinear(dense, keypoints), -1)
-    kp_scores = sample_bilinear(scores, keypoints).squeeze(-1)
+    with torch.autocast(device_type=x.device.type, enabled=False):
+        keypoints = cell_softmax_keypoints(detector.float())
+    heads = (torch.autocast(device_type=x.device.type, enabled=False) if featnet.float32_heads
+             else contextlib.nullcontext())
+    with heads:
+        kp_desc = normalise_descriptors(sample_bilinear(dense, keypoints), -1)
+        kp_scores = sample_bilinear(scores, keypoints).squeeze(-1)
     return {"scores": scores, "descriptors": dense, "keypoints": keypoints,
             "keypoint_descriptors": kp_desc, "keypoint_scores": kp_scores}
 
@@ -302,11 +340,22 @@ def gram(f):
     return torch.bmm(flat, flat.transpose(1, 2))
 
 
-def perceptual_losses(lossnet, transformed, target, source, power=STYLE_POWER):
+def perceptual_losses(lossnet, transformed, target, source, power=STYLE_POWER,
+                      float32_reductions=False):
     out = lossnet(transformed)
     with torch.no_grad():
         content_taps = lossnet(target)
         style_taps = lossnet(source)
+    if float32_reductions and out[0].dtype != torch.float32:
+        # Noctua's bf16: Gram matrices and feature differences on float32 copies, autocast off.
+        with torch.autocast(device_type=transformed.device.type, enabled=False):
+            return _perceptual_reductions([t.float() for t in out],
+                                          [t.float() for t in content_taps],
+                                          [t.float() for t in style_taps], power)
+    return _perceptual_reductions(out, content_taps, style_taps, power)
+
+
+def _perceptual_reductions(out, content_taps, style_taps, power):
     content = (out[2] - content_taps[2]).pow(2).mean()  # relu3_3
     style = None
     for a, b in zip(out, style_taps):  # relu1_2, relu2_2, relu3_3, relu4_3
@@ -443,21 +492,33 @@ def feature_losses(src_pts, tgt_pts, valid, weights, T_ts, R_sv):
 # ---- The step (core/train/training_step.cc StageTrainer::ForwardBackward + Step) -------------
 
 class JointStep:
-    def __init__(self, device, amp, transnet_output="sigmoid"):
+    """amp: "none" (float32); "bf16" (autocast around the networks, the perceptual losses and
+    the dense matching); "bf16-nets" (Noctua's train.precision = bf16: autocast around the
+    networks only, with instance-norm statistics, TransNet's output, FeatNet's heads, the
+    perceptual reductions and the matcher in float32). Geometry, SVD and the feature losses
+    are float32 in every mode."""
+
+    def __init__(self, device, amp="none", transnet_output="sigmoid", adam="default"):
         self.device = device
         self.device_type = device.type
-        self.amp = amp
+        self.nets_bf16 = amp in ("bf16", "bf16-nets")
+        self.match_bf16 = amp == "bf16"
+        noctua_policy = amp == "bf16-nets"
         torch.manual_seed(MODEL_SEED)  # module constructors draw their initial weights from it
-        self.transnet = TransNet(transnet_output).to(device)
-        self.featnet = FeatNet(MODEL_SEED).to(device)
+        self.transnet = TransNet(transnet_output, float32_io=noctua_policy).to(device)
+        self.featnet = FeatNet(MODEL_SEED, float32_heads=noctua_policy).to(device)
         self.lossnet = LossNetwork().to(device)
+        self.float32_reductions = noctua_policy
         self.params = list(self.transnet.parameters()) + list(self.featnet.parameters())
-        self.optimizer = torch.optim.Adam(self.params, lr=LEARNING_RATE)
+        kwargs = {} if adam == "default" else {"foreach": adam == "foreach"}
+        self.optimizer = torch.optim.Adam(self.params, lr=LEARNING_RATE, **kwargs)
         self.R_sv = mounting_rotation(device)
 
-    def autocast(self):
-        return torch.autocast(device_type=self.device_type, dtype=torch.bfloat16,
-                              enabled=self.amp)
+    def autocast(self, on):
+        """bf16 autocast when `on`; else leaves the (float32) state as it is."""
+        if not on:
+            return contextlib.nullcontext()
+        return torch.autocast(device_type=self.device_type, dtype=torch.bfloat16)
 
     def run(self, batch):
         """One optimiser step; returns the loss terms (Python floats) and inlier counts."""
@@ -468,18 +529,19 @@ class JointStep:
         self.featnet.train()
         self.lossnet.eval()
         terms = {}
-        with self.autocast():
+        with self.autocast(self.nets_bf16):
             transformed = self.transnet(tgt)
             fs = featnet_outputs(self.featnet, src)
             ft = featnet_outputs(self.featnet, transformed)
-            style, content = perceptual_losses(self.lossnet, transformed, tgt, src)
+            style, content = perceptual_losses(self.lossnet, transformed, tgt, src,
+                                               float32_reductions=self.float32_reductions)
         total = torch.zeros((), device=self.device)
         total = total + W_STYLE * style.float()
         terms["style"] = style.item()
         total = total + W_CONTENT * content.float()
         terms["content"] = content.item()
         cam = batch["camera"]
-        with self.autocast():
+        with self.autocast(self.match_bf16):
             target_points, weights = match_dense(
                 fs["keypoint_descriptors"], fs["keypoint_scores"], ft["descriptors"],
                 ft["scores"], TAU, self.device_type)
@@ -504,7 +566,7 @@ class JointStep:
         total.backward()
         torch.nn.utils.clip_grad_norm_(self.params, GRAD_CLIP)
         self.optimizer.step()
-        return terms, num_usable, num_inliers.tolist()
+        return terms, num_usable, num_inliers
 
 
 # ---- Synthetic batch -------------------------------------------------------------------------
@@ -604,8 +666,29 @@ def count_flops(step, batch):
         with counter:
             step.run(batch)
         return int(counter.get_total_flops())
-    except Exception:  # an older or changed API: skip silently
+    except Exception as e:  # a changed API: say so, keep the timings
+        print("reference joint step: FLOP count failed: %s" % e, file=sys.stderr)
         return None
+
+
+def cpu_name():
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def backend_flags():
+    """TF32 and cuDNN settings in force (PyTorch's defaults unless the caller changed them)."""
+    with warnings.catch_warnings():  # newer torch deprecates allow_tf32 in favour of
+        warnings.simplefilter("ignore")  # fp32_precision; reading it is still fine
+        return {"tf32_matmul": bool(torch.backends.cuda.matmul.allow_tf32),
+                "tf32_cudnn": bool(torch.backends.cudnn.allow_tf32),
+                "cudnn_benchmark": bool(torch.backends.cudnn.benchmark)}
 
 
 def main(argv=None):
@@ -616,12 +699,17 @@ def main(argv=None):
     ap.add_argument("--batch", type=int, default=2)
     ap.add_argument("--steps", type=int, default=10, help="timed steps")
     ap.add_argument("--warmup", type=int, default=3, help="untimed steps first")
-    ap.add_argument("--amp", choices=("none", "bf16"), default="none",
-                    help="bf16: torch.autocast around the networks and matching")
+    ap.add_argument("--amp", choices=("none", "bf16", "bf16-nets"), default="none",
+                    help="bf16: torch.autocast around the networks, perceptual losses and "
+                         "matching; bf16-nets: Noctua's train.precision=bf16 policy (autocast "
+                         "for the networks' convolutions, heads and matcher in float32)")
     ap.add_argument("--transnet-output", choices=("sigmoid", "clamp"), default="sigmoid")
     ap.add_argument("--host-inputs", action="store_true",
                     help="keep the batch on the CPU and copy it inside the timed step, as "
                          "Noctua's StageTrainer does")
+    ap.add_argument("--adam", choices=("default", "foreach", "loop"), default="default",
+                    help="Adam implementation: PyTorch's default (foreach on CUDA), or forced; "
+                         "loop = one parameter at a time, as libtorch's C++ Adam")
     ap.add_argument("--no-flops", action="store_true", help="skip the FLOP count")
     ap.add_argument("--require-pose", action="store_true",
                     help="exit 2 unless the last timed step had a usable pair (pose loss live)")
@@ -642,7 +730,7 @@ def main(argv=None):
         if on_cuda:
             torch.cuda.synchronize(device)
 
-    step = JointStep(device, args.amp == "bf16", args.transnet_output)
+    step = JointStep(device, args.amp, args.transnet_output, args.adam)
     batch = make_batch(args.batch, args.height, args.width, device, args.seed, args.host_inputs)
 
     for _ in range(args.warmup):
@@ -668,13 +756,12 @@ def main(argv=None):
         "torch": torch.__version__,
         "python": platform.python_version(),
         "device": str(device),
-        "device_name": torch.cuda.get_device_name(device) if on_cuda else platform.processor()
-        or platform.machine(),
+        "device_name": torch.cuda.get_device_name(device) if on_cuda else cpu_name(),
         "cpu_threads": torch.get_num_threads(),
         "cuda": torch.version.cuda if on_cuda else None,
-        "tf32_matmul": torch.backends.cuda.matmul.allow_tf32 if on_cuda else None,
-        "tf32_cudnn": torch.backends.cudnn.allow_tf32 if on_cuda else None,
-        "cudnn_benchmark": torch.backends.cudnn.benchmark if on_cuda else None,
+        "backend": backend_flags() if on_cuda else None,
+        "adam": args.adam,
+        "matcher": "naive (full B x N x H W matrix)",
         "width": args.width, "height": args.height, "batch": args.batch,
         "keypoints_per_image": (args.width // CELL) * (args.height // CELL),
         "steps": args.steps, "warmup": args.warmup, "amp": args.amp,
@@ -689,7 +776,7 @@ def main(argv=None):
         "flops_per_step": flops,
         "tflops_per_s": flops / median / 1e12 if flops else None,
         "usable_pairs_last_step": usable,
-        "inliers_last_step": inliers,
+        "inliers_last_step": inliers.tolist(),
         "losses_first_timed_step": history[0],
         "losses_last_timed_step": history[-1],
     }
@@ -708,7 +795,7 @@ def main(argv=None):
              result["pairs_per_s"],
              "%.2f GiB" % result["peak_cuda_gib"] if peak is not None else "n/a",
              "%.3g GFLOP/step (%.1f TFLOP/s)" % (flops / 1e9, result["tflops_per_s"])
-             if flops else "FLOPs n/a", usable, args.batch, inliers, losses))
+             if flops else "FLOPs n/a", usable, args.batch, inliers.tolist(), losses))
     if not finite:
         print("reference joint step: NON-FINITE LOSS", file=sys.stderr)
         return 1

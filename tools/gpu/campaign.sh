@@ -2,8 +2,8 @@
 # One GPU measurement campaign (docs/gpu.md), run on the GPU machine after tools/gpu/build.sh:
 #   tools/gpu/campaign.sh BUILD_DIR OUT_DIR [SECTIONS]
 # SECTIONS (comma-separated, default parity,speed,nccl,serve): parity, speed, reference, nccl,
-# serve (reference: bench/reference/joint_step.py, PyTorch eager in float32 and bf16 autocast,
-# next to Noctua's C++ joint step, same batch and size). Renders its own data
+# serve (reference: bench/reference/joint_step.py, PyTorch eager in float32 and under bf16
+# autocast, next to Noctua's C++ joint step, same batch and size). Renders its own data
 # (nothing large travels), writes logs and JSON into OUT_DIR (at most 8 files come back).
 set -uo pipefail
 build="$1"; out="$2"; sections="${3:-parity,speed,nccl,serve}"
@@ -55,16 +55,18 @@ if has reference; then
   log "reference: PyTorch eager vs Noctua's C++ joint step (512 x 384, batch 2)"; world large 512 384
   "$bench/gpu_check" --config "$work/large.json" --data "$work/large" \
     --manifest "$work/large/manifest.txt" --batch 2 --steps 10 --skip-parity \
-    --speed-methods joint --json "$out/reference-noctua.json" --log-level warn 2>&1 |
+    --speed-methods joint --naive-matcher --json "$out/reference-noctua.json" --log-level warn 2>&1 |
     tee "$out/reference.log"
   "$bench/gpu_check" --config "$work/large.json" --data "$work/large" \
     --manifest "$work/large/manifest.txt" --batch 2 --steps 10 --skip-parity \
     --set train.precision=bf16 --speed-methods joint,featnet,transnet \
     --json "$out/reference-noctua-bf16.json" --log-level warn 2>&1 | tee -a "$out/reference.log"
-  for amp in none bf16; do
+  # none: float32; bf16: autocast over networks and matching; bf16-nets: Noctua's bf16 rules.
+  # --host-inputs: the batch starts on the host each step, as Noctua's loader delivers it.
+  for amp in none bf16 bf16-nets; do
     python3 "$(dirname "$0")/../../bench/reference/joint_step.py" --device cuda --width 512 \
-      --height 384 --batch 2 --steps 10 --warmup 3 --amp "$amp" \
-      --json "$out/reference-eager-$amp.json" 2>&1 | tail -n 3 | tee -a "$out/reference.log"
+      --height 384 --batch 2 --steps 10 --warmup 3 --amp "$amp" --host-inputs \
+      --json "$out/reference-eager-$amp.json" 2>&1 | tail -n 4 | tee -a "$out/reference.log"
   done
 fi
 if has nccl; then

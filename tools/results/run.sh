@@ -3,6 +3,7 @@
 #
 #   tools/results/run.sh --scale smoke|small|gpu --out DIR [--device cpu|cuda:0]
 #       [--phases data,train,eval,figures,report] [--jobs N] [--steps S] [--deadline-s T]
+#       [--only METHOD,...]
 #
 # World A (seed 11) supplies the training pairs and its own held-out test runs; world B
 # (seed 29, procedural textures only, LED street lamps, other densities and sky) is never
@@ -15,10 +16,12 @@
 # training continues from its latest checkpoint, so an interrupted run picks up where it
 # stopped. --deadline-s stops everything T seconds after the start (trainings resume later).
 # --jobs N runs up to N trainings or evaluations at once (one GPU is shared well by a few).
+# --only restricts training and evaluation to the listed methods (to run phases side by side).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 bin="${NOCTUA_BIN:-$root/build/bin}"
 scale="" out="" device=cpu phases="data,train,eval,figures,report" jobs=1 steps="" deadline=0
+only=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --scale) scale="$2"; shift 2 ;;
@@ -28,6 +31,7 @@ while [ $# -gt 0 ]; do
     --jobs) jobs="$2"; shift 2 ;;
     --steps) steps="$2"; shift 2 ;;
     --deadline-s) deadline="$2"; shift 2 ;;
+    --only) only="$2"; shift 2 ;;
     -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
     *) echo "results: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
@@ -43,10 +47,13 @@ t0=$(date +%s)
 # B: its own seed and look; repeats every 90 min from 17:20; every repeat run is a test run.
 a_runs=18 a_first=17.0 a_step=0.75 a_test="2,4,6,11,16"
 b_runs=9 b_first=17.333 b_step=1.5
-photos=true val_pairs=16 ckpt_every=50 loader_workers=2
+photos=true val_pairs=16 ckpt_every=50 loader_workers=2 train_extra=""
 case "$scale" in
-  smoke) w=64 h=48 a_runs=8 a_first=17.0 a_step=1.75 a_test="2,4,6" a_frames=40 b_runs=4 b_frames=30
-         train_pairs=48 test_pairs=16 b_test_pairs=8 batch=2 lr=1e-4 def_steps=2 val_pairs=4 ;;
+  smoke) w=64 h=48 a_runs=8 a_first=17.0 a_step=1.75 a_test="1,2,4" a_frames=40 b_runs=4 b_frames=30
+         train_pairs=48 test_pairs=16 b_test_pairs=8 batch=2 lr=1e-4 def_steps=2 val_pairs=4
+         # 12 keypoints a 64 x 48 image: loose outlier rejection so that the pose and keypoint
+         # losses (and their backward pass) run in the plumbing check too.
+         train_extra=', "outlier_tolerance": 1000.0, "min_inliers": 3' ;;
   small) w=128 h=96 a_frames=250 b_frames=150 train_pairs=3000 test_pairs=240 b_test_pairs=240
          batch=2 lr=1e-4 def_steps=160 ;;
   gpu)   w=256 h=192 a_frames=600 b_frames=300 train_pairs=20000 test_pairs=4000 b_test_pairs=1000
@@ -68,6 +75,7 @@ seq_csv() { seq -s, "$1" "$2"; }
 mkdir -p "$out"/{logs,train,eval,figures}
 out="$(cd "$out" && pwd)"
 has() { [[ ",$phases," == *",$1,"* ]]; }
+wanted() { [ -z "$only" ] || [[ ",$only," == *",$1,"* ]]; }
 log() { echo "== $(date +%T) [$(( $(date +%s) - t0 )) s] $*"; }
 left() { [ "$deadline" -gt 0 ] && echo $(( deadline - ($(date +%s) - t0) )) || echo 999999; }
 
@@ -109,7 +117,7 @@ write_configs() {
   "data": {"pairs": {"train_pairs": $train_pairs, "test_pairs": $test_pairs, "seed": 1,
                      "query_runs": [$(seq_csv 1 $((a_runs - 1)))], "test_runs": [$a_test]},
            "loader": {"workers": $loader_workers, "disparity_cache": "$out/cache-A"}},
-  "train": {"batch_size": $batch, "learning_rate": $lr, "seed": 1, "epochs": 1000}
+  "train": {"batch_size": $batch, "learning_rate": $lr, "seed": 1, "epochs": 1000$train_extra}
 }
 EOF
   cat > "$out/config-B.json" <<EOF
@@ -147,6 +155,7 @@ world() {  # world A|B
 train() {  # train METHOD [--pretrained-featnet CKPT]
   local m="$1"; shift
   local d="$out/train/$m"
+  wanted "$m" || return 0
   [ -f "$d/$m.ckpt" ] && { log "train $m: done"; return 0; }
   log "train $m: $steps steps of $batch pairs on $device"
   spawn "train-$m" "$bin/noctua" --config "$out/config-A.json" train --local --method "$m" \
@@ -161,6 +170,7 @@ learned=(featnet transnet transnet-after-featnet joint transnet-surf sumlog suml
 classical=(surf sift orb)
 evaluate() {  # evaluate WORLD METHOD
   local wd="$1" m="$2" j="$out/eval/$1-$2.json" args=()
+  wanted "$m" || return 0
   [ -f "$j" ] && return 0
   if [[ " ${learned[*]} " == *" $m "* ]]; then
     [ -f "$out/train/$m/$m.ckpt" ] || { log "eval $wd $m: no checkpoint, skipped"; return 0; }
@@ -196,6 +206,7 @@ fi
 if has figures; then
   for m in joint transnet-after-featnet featnet; do
     ck="$out/train/$m/$m.ckpt"
+    wanted "$m" || continue
     [ -f "$ck" ] || continue
     ls "$out/figures/figure4-$m-A-"* > /dev/null 2>&1 && continue
     log "figure 4: $m"
