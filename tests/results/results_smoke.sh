@@ -46,7 +46,7 @@ for w, n in want_pairs.items():
         by = e.get("by_darkness", {})
         assert sum(v["pairs"] for v in by.values()) == n, (w, m, by)
 report = open(os.path.join(r, "report.md")).read()
-for row in ["TransNet <- FeatNet", "TransNet + FeatNet", "SumLog-E", "MLP-E", "SURF", "SIFT"]:
+for row in ["TransNet <- FeatNet", "TransNet + FeatNet", "SumLog-E", "MLP-E", "SURF", "SIFT (extra)"]:
     assert ("| " + row + " |") in report, row
 for p in ["cdf-A.png", "cdf-B.png", "loss-curves.png", "summary.json"]:
     assert os.path.getsize(os.path.join(r, p)) > 1000, p

@@ -10,9 +10,10 @@
 #   2. the worlds of tools/results/run.sh --scale gpu, while the float32 / TF32 / bf16 parity
 #      runs of tools/gpu/campaign.sh (section parity) use the GPU;
 #   3. the rows that need no pretrained FeatNet (featnet, joint, transnet-surf) on the GPU,
-#      while the classical rows (surf, sift, orb) are evaluated on the CPU cores;
+#      while the classical rows (surf, sift, orb) are evaluated on the CPU cores; then their
+#      evaluations (so that one call alone yields rows of the table);
 #   4. the eager-PyTorch reference against Noctua's step, alone on the GPU (section reference);
-#   5. the rows trained in front of the FeatNet row, then every evaluation, figures, report.
+#   5. the rows trained in front of the FeatNet row, their evaluations, figures, report.
 # OUT_DIR receives results.tgz (configs, logs, training logs, evaluations, figures, report),
 # checks.tgz (the campaign sections' logs and JSON) and progress.txt. A later call on the same
 # warm machine continues (trainings resume from their latest checkpoint); a fresh machine
@@ -49,10 +50,12 @@ section() {  # section NAME: a campaign.sh section, once per machine
   "${R[@]}" --phases eval --only surf,sift,orb --jobs 4 --deadline-s "$(left)" \
     > "$res/logs/classical.out" 2>&1 & classical=$!
   "${R[@]}" --phases train --only featnet,joint,transnet-surf --jobs 3 --deadline-s "$(left)"
-  [ "$(left)" -gt 200 ] && section reference
+  "${R[@]}" --phases eval --only featnet,joint,transnet-surf --jobs 6 --deadline-s "$(left)"
+  [ "$(left)" -gt 150 ] && section reference
   "${R[@]}" --phases train --jobs 5 --deadline-s "$(left)"
   wait "$classical"
-  "${R[@]}" --phases eval,figures,report --jobs 6 --deadline-s "$(left)"
+  "${R[@]}" --phases eval,figures --jobs 6 --deadline-s "$(left)"
+  "${R[@]}" --phases report
   log "packing"
   for m in "$res"/train/*/; do
     n=$(basename "$m"); tail -n 2 "$res/logs/train-$n.log" 2>/dev/null | sed "s/^/$n: /"
