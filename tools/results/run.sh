@@ -11,7 +11,7 @@
 # Scales (fixed; docs/results.md says why):
 #   smoke  64 x 48, a few steps per method: the pipeline check CI runs (a few minutes)
 #   small  128 x 96, 3,000 training pairs, 160 steps of batch 2 per trained stage; CPU
-#   gpu    256 x 192, 20,000 training pairs, 4,000 test pairs; --steps per trained stage
+#   gpu    256 x 192, 20,000 training pairs, 4,000 test pairs, 300 steps of batch 4 per stage
 # Phases skip what is already done (a finished checkpoint, an evaluation's JSON) and a
 # training continues from its latest checkpoint, so an interrupted run picks up where it
 # stopped. --deadline-s stops everything T seconds after the start (trainings resume later).
@@ -57,7 +57,7 @@ case "$scale" in
   small) w=128 h=96 a_frames=250 b_frames=150 train_pairs=3000 test_pairs=240 b_test_pairs=240
          batch=2 lr=1e-4 def_steps=160 ;;
   gpu)   w=256 h=192 a_frames=600 b_frames=300 train_pairs=20000 test_pairs=4000 b_test_pairs=1000
-         batch=4 lr=1e-4 def_steps=1000 ckpt_every=100 loader_workers=3 ;;
+         batch=4 lr=1e-4 def_steps=300 ckpt_every=100 loader_workers=3 ;;
   *) echo "results: --scale must be smoke, small or gpu" >&2; exit 2 ;;
 esac
 steps="${steps:-$def_steps}"
@@ -87,6 +87,7 @@ spawn() {
   while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do wait -n || true; done
   local l; l=$(left)
   if [ "$l" -le 5 ]; then log "deadline reached: not starting $name"; return 0; fi
+  log "start $name"
   rm -f "$out/logs/$name.rc"
   ( rc=0; timeout --signal=TERM --kill-after=20 "$l" "$@" > "$out/logs/$name.log" 2>&1 || rc=$?
     echo "$rc" > "$out/logs/$name.rc" ) &
@@ -157,7 +158,6 @@ train() {  # train METHOD [--pretrained-featnet CKPT]
   local d="$out/train/$m"
   wanted "$m" || return 0
   [ -f "$d/$m.ckpt" ] && { log "train $m: done"; return 0; }
-  log "train $m: $steps steps of $batch pairs on $device"
   spawn "train-$m" "$bin/noctua" --config "$out/config-A.json" train --local --method "$m" \
     --data "$out/world-A" --manifest "$out/world-A/manifest.txt" --out "$d" --resume auto \
     --device "$device" --max-steps "$steps" --checkpoint-every "$ckpt_every" \
@@ -176,7 +176,6 @@ evaluate() {  # evaluate WORLD METHOD
     [ -f "$out/train/$m/$m.ckpt" ] || { log "eval $wd $m: no checkpoint, skipped"; return 0; }
     args=(--checkpoint "$m=$out/train/$m/$m.ckpt" --device "$device")
   fi
-  log "eval $wd $m"
   spawn "eval-$wd-$m" "$bin/noctua" --config "$out/config-A.json" eval --data "$out/world-$wd" \
     --manifest "$out/world-$wd/manifest.txt" --method "$m" "${args[@]}" --json "$j"
 }
@@ -184,6 +183,7 @@ evaluate() {  # evaluate WORLD METHOD
 # --- Phases -------------------------------------------------------------------------------
 write_configs
 log "scale $scale: $w x $h, $steps steps x batch $batch per trained stage, device $device"
+log "training pairs $train_pairs; test pairs: world A $test_pairs, world B $b_test_pairs"
 rc=0
 if has data; then world A; world B; fi
 if has train; then
