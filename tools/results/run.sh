@@ -3,7 +3,7 @@
 #
 #   tools/results/run.sh --scale smoke|small|gpu --out DIR [--device cpu|cuda:0]
 #       [--phases data,train,eval,figures,report] [--jobs N] [--steps S] [--deadline-s T]
-#       [--only METHOD,...]
+#       [--only METHOD,...] [--eval-pairs N]
 #
 # World A (seed 11) supplies the training pairs and its own held-out test runs; world B
 # (seed 29, procedural textures only, LED street lamps, other densities and sky) is never
@@ -17,11 +17,13 @@
 # stopped. --deadline-s stops everything T seconds after the start (trainings resume later).
 # --jobs N runs up to N trainings or evaluations at once (one GPU is shared well by a few).
 # --only restricts training and evaluation to the listed methods (to run phases side by side).
+# --eval-pairs N evaluates the first N test pairs of each world (the manifest's order is
+# random), for a scale whose full test split does not fit the time at hand.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 bin="${NOCTUA_BIN:-$root/build/bin}"
 scale="" out="" device=cpu phases="data,train,eval,figures,report" jobs=1 steps="" deadline=0
-only=""
+only="" eval_pairs=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --scale) scale="$2"; shift 2 ;;
@@ -32,6 +34,7 @@ while [ $# -gt 0 ]; do
     --steps) steps="$2"; shift 2 ;;
     --deadline-s) deadline="$2"; shift 2 ;;
     --only) only="$2"; shift 2 ;;
+    --eval-pairs) eval_pairs="$2"; shift 2 ;;
     -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
     *) echo "results: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
@@ -177,7 +180,8 @@ evaluate() {  # evaluate WORLD METHOD
     args=(--checkpoint "$m=$out/train/$m/$m.ckpt" --device "$device")
   fi
   spawn "eval-$wd-$m" "$bin/noctua" --config "$out/config-A.json" eval --data "$out/world-$wd" \
-    --manifest "$out/world-$wd/manifest.txt" --method "$m" "${args[@]}" --json "$j"
+    --manifest "$out/world-$wd/manifest.txt" --method "$m" "${args[@]}" --json "$j" \
+    --max-pairs "$eval_pairs"
 }
 
 # --- Phases -------------------------------------------------------------------------------
