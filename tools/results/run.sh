@@ -10,7 +10,8 @@
 # trained on or used to choose anything: it is only evaluated, for the generalization rows.
 # Scales (fixed; docs/results.md says why):
 #   smoke  64 x 48, a few steps per method: the pipeline check CI runs (a few minutes)
-#   small  128 x 96, 3,000 training pairs, 160 steps of batch 2 per trained stage; CPU
+#   small  128 x 96, 3,000 training pairs, 160 steps of batch 2 per trained stage, the first
+#          120 of 240 test pairs per world evaluated (about 2 hours on 2 cores)
 #   gpu    256 x 192, 20,000 training pairs, 4,000 test pairs, 300 steps of batch 4 per stage
 # Phases skip what is already done (a finished checkpoint, an evaluation's JSON) and a
 # training continues from its latest checkpoint, so an interrupted run picks up where it
@@ -23,7 +24,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 bin="${NOCTUA_BIN:-$root/build/bin}"
 scale="" out="" device=cpu phases="data,train,eval,figures,report" jobs=1 steps="" deadline=0
-only="" eval_pairs=0
+only="" eval_pairs=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --scale) scale="$2"; shift 2 ;;
@@ -50,7 +51,7 @@ t0=$(date +%s)
 # B: its own seed and look; repeats every 90 min from 17:20; every repeat run is a test run.
 a_runs=18 a_first=17.0 a_step=0.75 a_test="2,4,6,11,16"
 b_runs=9 b_first=17.333 b_step=1.5
-photos=true val_pairs=16 ckpt_every=50 loader_workers=2 train_extra=""
+photos=true val_pairs=16 ckpt_every=50 loader_workers=2 train_extra="" def_eval_pairs=0
 case "$scale" in
   smoke) w=64 h=48 a_runs=8 a_first=17.0 a_step=1.75 a_test="1,2,4" a_frames=40 b_runs=4 b_frames=30
          train_pairs=48 test_pairs=16 b_test_pairs=8 batch=2 lr=1e-4 def_steps=2 val_pairs=4
@@ -58,12 +59,13 @@ case "$scale" in
          # losses (and their backward pass) run in the plumbing check too.
          train_extra=', "outlier_tolerance": 1000.0, "min_inliers": 3' ;;
   small) w=128 h=96 a_frames=250 b_frames=150 train_pairs=3000 test_pairs=240 b_test_pairs=240
-         batch=2 lr=1e-4 def_steps=160 ;;
+         batch=2 lr=1e-4 def_steps=160 def_eval_pairs=120 ;;
   gpu)   w=256 h=192 a_frames=600 b_frames=300 train_pairs=20000 test_pairs=4000 b_test_pairs=1000
          batch=4 lr=1e-4 def_steps=300 ckpt_every=100 loader_workers=3 ;;
   *) echo "results: --scale must be smoke, small or gpu" >&2; exit 2 ;;
 esac
 steps="${steps:-$def_steps}"
+eval_pairs="${eval_pairs:-$def_eval_pairs}"
 # World A's photographs come from Debian's opencv-doc and python3-skimage, or on the GPU
 # machine from the bundle (tools/gpu/make-bundle.sh); without them it would render with the
 # procedural textures only, which the log says (docs/results.md records which was used).
@@ -187,7 +189,8 @@ evaluate() {  # evaluate WORLD METHOD
 # --- Phases -------------------------------------------------------------------------------
 write_configs
 log "scale $scale: $w x $h, $steps steps x batch $batch per trained stage, device $device"
-log "training pairs $train_pairs; test pairs: world A $test_pairs, world B $b_test_pairs"
+log "training pairs $train_pairs; test pairs: world A $test_pairs, world B $b_test_pairs" \
+  "(evaluated: $([ "$eval_pairs" -gt 0 ] && echo "the first $eval_pairs" || echo all))"
 rc=0
 if has data; then world A; world B; fi
 if has train; then
