@@ -4,6 +4,7 @@
 // bit.
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <set>
 #include <string>
@@ -294,6 +295,7 @@ TEST(LocalTrainerTest, TransNetAfterFeatNetTakesItsFeatNetStageFromThePretrained
   f.config.train.learning_rate = 1e-3;
   const auto& tiny = GetTinyDataset();
   const std::string dir = ::testing::TempDir() + "/noctua-stage-skip";
+  std::filesystem::remove_all(dir);  // a rerun must not find the last run's files
   LocalTrainOptions o;
   o.data_dir = tiny.root;
   o.manifest = tiny.manifest;
