@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Compiles the CUDA configuration's torch-API-sensitive translation units against the CUDA
 # libtorch 2.11 of PyPI (the GPU machine's version), so that the GPU path cannot rot between
-# GPU runs: c10d NCCL/Store, autograd hooks, Adam state, the models, the training step and
-# gpu_check's CUDA allocator statistics. Objects only (a full CUDA build here takes ~40 min
-# on 2 cores; docs/gpu.md has the full one). Needs the CUDA toolkit (nvcc, NCCL); without it
+# GPU runs: c10d NCCL/Store, autograd hooks, Adam state, the models (the block matcher
+# included), the training step, gpu_check's CUDA allocator statistics and stereo_bench's device
+# synchronisation. Objects only (a full CUDA build here takes ~40 min on 2 cores; docs/gpu.md
+# has the full one). Needs the CUDA toolkit (nvcc, NCCL); without it
 # this says so and exits 0, unless NOCTUA_REQUIRE_CUDA_CHECK=1.
 #   tools/cuda-compile-check.sh [BUILD_DIR]      # default build-cuda-check/
 set -euo pipefail
@@ -37,9 +38,11 @@ objects=(
   core/models/CMakeFiles/noctua_models.dir/autocast.cc.o
   core/models/CMakeFiles/noctua_models.dir/featnet.cc.o
   core/models/CMakeFiles/noctua_models.dir/soft_matcher.cc.o
+  core/models/CMakeFiles/noctua_models.dir/block_matching.cc.o
   core/train/CMakeFiles/noctua_train.dir/training_step.cc.o
   core/train/CMakeFiles/noctua_train.dir/pair_inference.cc.o
   bench/gpu/CMakeFiles/gpu_check.dir/gpu_check.cc.o
+  bench/geometry/CMakeFiles/stereo_bench.dir/stereo_bench.cc.o
 )
 ninja -C "$build" -j "${NOCTUA_JOBS:-$(nproc)}" "${objects[@]}"
 echo "cuda-compile-check: ${#objects[@]} translation units compile against libtorch 2.11 (CUDA)"

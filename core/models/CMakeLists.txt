@@ -28,7 +28,8 @@ if(NOCTUA_WITH_TORCH)
     stereo_points.cc
     pose_losses.cc
     colourspace.cc
-    pair_pipeline.cc)
+    pair_pipeline.cc
+    block_matching.cc)
   target_link_libraries(noctua_models
     PUBLIC noctua_models_base noctua_geometry_torch noctua_geometry noctua_util
            ${TORCH_LIBRARIES}

@@ -12,3 +12,12 @@ if(NOCTUA_WITH_TORCH)
   # The VGG16 import test runs tools/convert_vgg16.py with Debian's python3-torchvision.
   target_compile_definitions(models_test PRIVATE NOCTUA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+
+if(NOCTUA_WITH_TORCH)
+  # Block-matching stereo against a brute-force reference, known shifts and a rendered pair
+  # (with OpenCV StereoSGBM on the same pair for comparison).
+  noctua_add_test(block_matching_test
+    SOURCES block_matching_test.cc
+    LIBS noctua_models noctua_synth noctua_data
+    TIMEOUT 120)
+endif()
