@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Compiles the CUDA configuration's torch-API-sensitive translation units against the CUDA
 # libtorch 2.11 of PyPI (the GPU machine's version), so that the GPU path cannot rot between
-# GPU runs: c10d NCCL/Store, autograd hooks, Adam state, the models (the block matcher
-# included), the training step, gpu_check's CUDA allocator statistics and stereo_bench's device
-# synchronisation. Objects only (a full CUDA build here takes ~40 min on 2 cores; docs/gpu.md
-# has the full one). Needs the CUDA toolkit (nvcc, NCCL); without it
+# GPU runs: c10d NCCL/Store, autograd hooks, Adam state, the models (the block matcher and
+# activation recomputation included), the learned localizer, the training step, gpu_check's
+# CUDA allocator statistics and stereo_bench's device synchronisation. Objects only (a full
+# CUDA build here takes ~40 min on 2 cores; docs/gpu.md has the full one). Needs the CUDA
+# toolkit (nvcc, NCCL); without it
 # this says so and exits 0, unless NOCTUA_REQUIRE_CUDA_CHECK=1.
 #   tools/cuda-compile-check.sh [BUILD_DIR]      # default build-cuda-check/
 set -euo pipefail
@@ -39,6 +40,8 @@ objects=(
   core/models/CMakeFiles/noctua_models.dir/featnet.cc.o
   core/models/CMakeFiles/noctua_models.dir/soft_matcher.cc.o
   core/models/CMakeFiles/noctua_models.dir/block_matching.cc.o
+  core/models/CMakeFiles/noctua_models.dir/recompute.cc.o
+  core/localize/CMakeFiles/noctua_localize.dir/learned_localizer.cc.o
   core/train/CMakeFiles/noctua_train.dir/training_step.cc.o
   core/train/CMakeFiles/noctua_train.dir/pair_inference.cc.o
   bench/gpu/CMakeFiles/gpu_check.dir/gpu_check.cc.o

@@ -7,7 +7,10 @@
 //   speed   the training step (forward, backward, Adam) of each --speed-methods mode on the
 //           device: pairs/s and peak memory, with the chunked dense matcher (and the naive one
 //           with --naive-matcher);
-//   matmul  a bf16 8192^3 matrix product: the card's measured peak, for comparison.
+//   matmul  a bf16 8192^3 matrix product: the card's measured peak, for comparison;
+//   loader  (--loader-workers) the data loader alone, no disparity cache (PNG decoding and
+//           SGBM for every pair), with each number of worker threads: pairs/s it can feed,
+//           against the pairs/s the training step consumes.
 // Writes one JSON object (--json) and a readable summary on stdout. Also writes an untrained
 // joint checkpoint (--write-checkpoint) for serving benchmarks.
 //
@@ -219,6 +222,42 @@ nlohmann::json Speed(Method method, const NoctuaConfig& base, const at::Device& 
   return j;
 }
 
+// Pairs/s of the loader by itself over at least `min_pairs` pairs (whole epochs of the train
+// split, no disparity cache), after a first batch that starts the workers.
+nlohmann::json LoaderSpeed(const UtiasDataset& dataset, const Manifest& manifest,
+                           LoaderOptions options, const SgbmOptions& sgbm, int workers,
+                           int64_t min_pairs) {
+  options.workers = workers;
+  options.disparity_cache.clear();
+  options.prefetch_batches = std::max(options.prefetch_batches, 2 * std::max(workers, 1));
+  StatusOr<std::unique_ptr<PairLoader>> loader =
+      PairLoader::Create(dataset, manifest.train, options, sgbm);
+  if (!loader.ok()) return {{"workers", workers}, {"error", loader.status().ToString()}};
+  int64_t pairs = 0;
+  double seconds = 0;
+  for (int64_t epoch = 0; pairs < min_pairs; ++epoch) {
+    (*loader)->StartEpoch(epoch);
+    bool first = epoch == 0;
+    auto t0 = Clock::now();
+    for (;;) {
+      StatusOr<std::optional<PairBatch>> b = (*loader)->Next();
+      if (!b.ok()) return {{"workers", workers}, {"error", b.status().ToString()}};
+      if (!b->has_value()) break;
+      if (first) {  // the pipeline's start-up is not throughput
+        first = false;
+        t0 = Clock::now();
+        continue;
+      }
+      pairs += static_cast<int64_t>((*b)->samples.size());
+    }
+    seconds += std::chrono::duration<double>(Clock::now() - t0).count();
+  }
+  return {{"workers", workers},
+          {"pairs", pairs},
+          {"seconds", seconds},
+          {"pairs_per_s", pairs / seconds}};
+}
+
 nlohmann::json MatmulPeak(const at::Device& device) {
   if (!device.is_cuda()) return {{"skipped", "not a CUDA device"}};
   const int64_t n = 8192;
@@ -237,7 +276,7 @@ nlohmann::json MatmulPeak(const at::Device& device) {
 int Run(const CommonFlags& common, const std::string& data, const std::string& manifest_path,
         const std::string& device_name, int batch_size, int steps, const std::string& json_out,
         const std::string& checkpoint_out, bool skip_parity, const std::string& speed_methods,
-        bool naive_too, bool allow_tf32) {
+        bool naive_too, bool allow_tf32, const std::vector<int>& loader_workers) {
   StatusOr<NoctuaConfig> config = SetUpProcess(common, "gpu_check");
   if (!config.ok()) return ReportFatal("gpu_check", config.status());
   config->train.outlier_tolerance = std::max(config->train.outlier_tolerance, 1000.0);
@@ -302,6 +341,11 @@ int Run(const CommonFlags& common, const std::string& data, const std::string& m
   }
   out["matmul_bf16"] = MatmulPeak(device);
   std::printf("matmul bf16: %s\n", out["matmul_bf16"].dump().c_str());
+  for (int w : loader_workers) {
+    nlohmann::json l = LoaderSpeed(*dataset, *manifest, lo, config->data.sgbm, w, 64);
+    std::printf("loader %s\n", l.dump().c_str());
+    out["loader"].push_back(l);
+  }
 
   if (!checkpoint_out.empty()) {
     StatusOr<ModelBundle> bundle = CreateModelBundle(Method::kJoint, *config, at::kCPU, false, 5);
@@ -346,7 +390,12 @@ int main(int argc, char** argv) {
   app.add_flag("--naive-matcher", naive,
                "Also time the FeatNet methods with the naive (unchunked) dense matcher");
   app.add_flag("--parity-tf32", allow_tf32, "Leave TF32 on for the parity section");
+  std::vector<int> loader_workers;
+  app.add_option("--loader-workers", loader_workers,
+                 "Also time the data loader alone with each of these worker counts")
+      ->delimiter(',')
+      ->check(CLI::NonNegativeNumber);
   NOCTUA_CLI_PARSE(app, argc, argv);
   return noctua::Run(common, data, manifest, device, batch, steps, json, checkpoint, skip_parity,
-                     speed_methods, naive, allow_tf32);
+                     speed_methods, naive, allow_tf32, loader_workers);
 }

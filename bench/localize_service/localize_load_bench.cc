@@ -1,12 +1,13 @@
 // A bounded loopback load on noctua-localizer: starts the server (port 0 on 127.0.0.1), then N
 // client threads, each on its own channel, send LocalizePair back to back for T seconds per
-// phase and stop by themselves. Phases: "inline" (both pairs in every request, PNG bytes) and
-// "keyframe" (the source registered once, requests carry its id). Reports per phase the
+// phase and stop by themselves. Phases: "inline" (both pairs in every request, PNG bytes, or
+// uncompressed pixels with --raw) and "keyframe" (the source registered once, requests carry
+// its id). Reports per phase the
 // requests, errors, throughput and latency percentiles, and the server's resident memory
 // (VmRSS) after warm-up and after the load. Exits non-zero if any request failed.
 //
 //   localize_load_bench --pair-dir DIR [--clients 4] [--seconds 10] [--workers 2]
-//                       [--localizer PATH] [--method sift] [--set path=value ...]
+//                       [--localizer PATH] [--method sift] [--set path=value ...] [--raw]
 // DIR holds source_left.png, source_right.png, target_left.png, target_right.png and
 // calibration.json (tests/localize_service/write_test_pair writes such a directory).
 #include <signal.h>
@@ -28,6 +29,7 @@
 #include <grpcpp/grpcpp.h>
 #include <nlohmann/json.hpp>
 
+#include "core/data/image_codec.h"
 #include "core/util/files.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "noctua/v1/localization.grpc.pb.h"
@@ -112,6 +114,7 @@ int main(int argc, char** argv) {
   int clients = 4, workers = 2;
   double seconds = 10;
   std::vector<std::string> settings, extra_server_args;
+  bool raw = false;
   app.add_option("--pair-dir", pair_dir, "Directory with the four PNGs and calibration.json")
       ->required();
   app.add_option("--localizer", localizer, "noctua-localizer binary (default: next to bin/)");
@@ -123,6 +126,7 @@ int main(int argc, char** argv) {
   app.add_option("--server-arg", extra_server_args,
                  "Extra argument for noctua-localizer, e.g. --server-arg=--device "
                  "--server-arg=cuda:0 (repeatable)");
+  app.add_flag("--raw", raw, "Send uncompressed pixels (decoded here once) instead of PNG bytes");
   CLI11_PARSE(app, argc, argv);
   if (localizer.empty()) {
     localizer = std::string(NOCTUA_BIN_DIR) + "/noctua-localizer";
@@ -141,7 +145,20 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "%s\n", bytes.status().ToString().c_str());
       return 2;
     }
-    images[i]->set_encoded(*bytes);
+    if (!raw) {
+      images[i]->set_encoded(*bytes);
+      continue;
+    }
+    auto decoded = noctua::DecodePng(*bytes);
+    if (!decoded.ok()) {
+      std::fprintf(stderr, "%s\n", decoded.status().ToString().c_str());
+      return 2;
+    }
+    noctua::v1::RawImage* r = images[i]->mutable_raw();
+    r->set_width(decoded->width());
+    r->set_height(decoded->height());
+    r->set_channels(decoded->channels());
+    r->set_pixels(reinterpret_cast<const char*>(decoded->data()), decoded->size_bytes());
   }
   auto calib_text = noctua::ReadFileToString(pair_dir + "/calibration.json");
   if (!calib_text.ok()) {

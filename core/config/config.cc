@@ -13,6 +13,7 @@ Status NoctuaConfig::Validate() const {
   NOCTUA_RETURN_IF_ERROR(synth.Validate());
   NOCTUA_RETURN_IF_ERROR(features.Validate());
   NOCTUA_RETURN_IF_ERROR(models.Validate());
+  NOCTUA_RETURN_IF_ERROR(inference.Validate());
   return Status::Ok();
 }
 
@@ -24,6 +25,7 @@ void NoctuaConfig::VisitFields(FieldVisitor& v) {
   v.Nested("synth", synth, "the day/night world renderer (noctua synth)");
   v.Nested("models", models, "network architecture and loss-form choices");
   v.Nested("features", features, "classical features (SURF, SIFT, ORB) and dense SURF maps");
+  v.Nested("inference", inference, "learned localization: disparity source, precision, caching");
 }
 
 StatusOr<NoctuaConfig> ParseConfig(const std::string& json_text, const std::string& origin) {

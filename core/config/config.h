@@ -30,6 +30,7 @@ struct NoctuaConfig {
   SynthOptions synth;
   FeatureOptions features;
   ModelOptions models;
+  InferenceOptions inference;
 
   // Checks every section; the first problem found, naming its field.
   Status Validate() const;

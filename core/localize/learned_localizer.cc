@@ -6,11 +6,14 @@
 
 #include <ATen/ATen.h>
 #include <fmt/format.h>
+#include <torch/cuda.h>
 
 #include "core/config/config.h"
 #include "core/data/disparity.h"
 #include "core/data/sha256.h"
+#include "core/models/block_matching.h"
 #include "core/models/method_registry.h"
+#include "core/models/tensor_checks.h"
 #include "core/train/model_bundle.h"
 #include "core/train/pair_inference.h"
 #include "core/util/files.h"
@@ -42,14 +45,22 @@ class LearnedFrame final : public PreparedFrame {
   int width() const override { return width_; }
   int height() const override { return height_; }
   size_t memory_bytes() const override {
-    return static_cast<size_t>(image.numel()) * 4 + static_cast<size_t>(disparity.numel()) * 4;
+    auto bytes = [](const at::Tensor& t) {
+      return t.defined() ? static_cast<size_t>(t.numel()) * t.element_size() : size_t{0};
+    };
+    return bytes(image) + bytes(disparity) + bytes(features.keypoints) +
+           bytes(features.keypoint_descriptors) + bytes(features.keypoint_scores);
   }
   const Localizer* owner() const { return owner_; }
   StageTimings& mutable_timings() { return timings_; }
 
-  at::Tensor image;      // (1, 3, H, W)
-  at::Tensor disparity;  // (1, H, W)
+  at::Tensor image;      // (1, 3, H, W), on the model's device
+  at::Tensor disparity;  // (1, H, W), on the model's device
   StereoCalibration calibration;
+  // A source frame's keypoints, descriptors and scores (InferSourceFeatures), when the method
+  // can reuse them; undefined tensors otherwise.
+  FeatNetOutput features;
+  bool has_features() const { return features.keypoints.defined(); }
 
  private:
   const Localizer* owner_;
@@ -60,7 +71,15 @@ class LearnedFrame final : public PreparedFrame {
 class LearnedLocalizerImpl final : public Localizer {
  public:
   LearnedLocalizerImpl(ModelBundle bundle, const NoctuaConfig& config, std::string version)
-      : bundle_(std::move(bundle)), config_(config), version_(std::move(version)) {}
+      : bundle_(std::move(bundle)), config_(config), version_(std::move(version)) {
+    bm_.min_disparity = config.data.sgbm.min_disparity;
+    bm_.num_disparities = config.data.sgbm.num_disparities;
+    bm_.min_value = config.data.sgbm.min_value;
+    bm_.block_size = config.inference.block_size;
+    bm_.uniqueness_ratio = config.inference.uniqueness_ratio;
+    bm_.lr_max_diff = config.inference.lr_max_diff;
+    bm_.check_finite = false;  // grey levels of 8-bit images are always finite
+  }
 
   std::string_view method() const override { return MethodName(bundle_.method); }
   const std::string& model_version() const override { return version_; }
@@ -72,13 +91,21 @@ class LearnedLocalizerImpl final : public Localizer {
     NOCTUA_RETURN_IF_ERROR(ValidateStereoFrame(frame, size_multiple(), field));
     auto out = std::make_shared<LearnedFrame>(this, role, frame.left.width(), frame.left.height());
     auto t0 = std::chrono::steady_clock::now();
-    NOCTUA_ASSIGN_OR_RETURN(FloatImage d,
-                            ComputeDisparity(frame.left, frame.right, config_.data.sgbm));
-    out->disparity = at::empty({1, d.height(), d.width()}, at::kFloat);
-    std::memcpy(out->disparity.data_ptr(), d.data(), d.size() * sizeof(float));
+    NOCTUA_ASSIGN_OR_RETURN(out->disparity, FrameDisparity(frame));
     out->mutable_timings().disparity_ms = MsSince(t0);
-    out->image = ImageTensor(frame.left);
     out->calibration = frame.calibration;
+    NOCTUA_RETURN_IF_ERROR(CatchTorchErrors("frame upload", [&]() -> Status {
+      out->image = ImageTensor(frame.left).to(bundle_.device);
+      return Status::Ok();
+    }));
+    if (role == FrameRole::kSource && config_.inference.cache_source_features &&
+        SourceFeaturesReusable(bundle_)) {
+      t0 = std::chrono::steady_clock::now();
+      std::lock_guard<std::mutex> lock(mu_);
+      NOCTUA_ASSIGN_OR_RETURN(out->features, InferSourceFeatures(bundle_, out->image, config_));
+      Synchronize();
+      out->mutable_timings().networks_ms = MsSince(t0);
+    }
     return std::shared_ptr<const PreparedFrame>(std::move(out));
   }
 
@@ -111,6 +138,7 @@ class LearnedLocalizerImpl final : public Localizer {
     in.source_disparity = s->disparity;
     in.target_disparity = t->disparity;
     in.calibration = s->calibration;
+    if (s->has_features()) in.source_features = &s->features;
     std::vector<PairInference> r;
     InferTimings stages;
     {
@@ -132,9 +160,43 @@ class LearnedLocalizerImpl final : public Localizer {
   }
 
  private:
+  // (1, H, W) disparity of the frame's left image on the model's device: OpenCV SGBM on the
+  // CPU, or block matching in tensor ops on the device (config.inference.disparity).
+  StatusOr<at::Tensor> FrameDisparity(const StereoFrame& frame) const {
+    if (config_.inference.BlockMatching()) {
+      return CatchTorchErrors("disparity", [&]() -> StatusOr<at::Tensor> {
+        auto grey = [&](const Image& im) {
+          const Image g = im.channels() == 1 ? im : ToGrey(im);
+          at::Tensor t = at::empty({1, 1, g.height(), g.width()}, at::kByte);
+          std::memcpy(t.data_ptr(), g.data(), g.size_bytes());
+          return t.to(bundle_.device).to(at::kFloat);
+        };
+        NOCTUA_ASSIGN_OR_RETURN(at::Tensor d,
+                                BlockMatchDisparity(grey(frame.left), grey(frame.right), bm_));
+        Synchronize();
+        return d;
+      });
+    }
+    NOCTUA_ASSIGN_OR_RETURN(FloatImage d,
+                            ComputeDisparity(frame.left, frame.right, config_.data.sgbm));
+    return CatchTorchErrors("disparity", [&]() -> StatusOr<at::Tensor> {
+      at::Tensor t = at::empty({1, d.height(), d.width()}, at::kFloat);
+      std::memcpy(t.data_ptr(), d.data(), d.size() * sizeof(float));
+      return t.to(bundle_.device);
+    });
+  }
+
+  // Waits for the device so that stage timings charge each stage its own work.
+  void Synchronize() const {
+    if (bundle_.device.is_cuda()) {
+      torch::cuda::synchronize(bundle_.device.has_index() ? bundle_.device.index() : -1);
+    }
+  }
+
   mutable std::mutex mu_;            // serialises network runs on the bundle
   mutable ModelBundle bundle_;
   NoctuaConfig config_;
+  BlockMatchingOptions bm_;
   std::string version_;
 };
 

@@ -7,6 +7,7 @@
 
 #include "core/models/autocast.h"
 #include "core/models/feature_ops.h"
+#include "core/models/recompute.h"
 
 namespace noctua {
 
@@ -54,6 +55,22 @@ FeatNetImpl::FeatNetImpl(ScoreActivation score) : score_(score) {
   score_decoder_ = register_module("score", FeatNetDecoder());
 }
 
+void FeatNetImpl::set_recompute(bool decoders, bool encoder) {
+  recompute_decoders_ = decoders;
+  encoder_->set_recompute_blocks(encoder);
+}
+
+at::Tensor FeatNetImpl::RunDecoder(FeatNetDecoder decoder, const Vgg16Taps& e) {
+  if (!recompute_decoders_) return decoder->forward(e);
+  // The closure holds the decoder (a shared module handle) until the backward has run.
+  FeatNetDecoder d = decoder;
+  RecomputeFn fn = [d](const std::vector<at::Tensor>& t) mutable {
+    return std::vector<at::Tensor>{d->forward(Vgg16Taps{t[0], t[1], t[2], t[3], t[4]})};
+  };
+  return Recompute(std::move(fn), {e.relu1_2, e.relu2_2, e.relu3_3, e.relu4_3, e.relu5_3},
+                   d->parameters(), d->buffers())[0];
+}
+
 at::Tensor DenseDescriptors(const Vgg16Taps& e, int64_t height, int64_t width) {
   auto resize = [&](const at::Tensor& t) {
     if (t.size(2) == height && t.size(3) == width) return t;
@@ -66,8 +83,8 @@ FeatNetOutput FeatNetImpl::forward(const at::Tensor& x) {
   const int64_t B = x.size(0), H = x.size(2), W = x.size(3);
   Vgg16Taps e = encoder_->forward(x);
   FeatNetOutput out;
-  out.detector = detector_->forward(e);
-  at::Tensor s = score_decoder_->forward(e);
+  out.detector = RunDecoder(detector_, e);
+  at::Tensor s = RunDecoder(score_decoder_, e);
   // Under bf16 autocast (core/models/autocast.h) only the convolutions above run in bf16: the
   // heads below (sub-pixel keypoints, scores, the descriptors the ZNCC matcher compares) run
   // in float32 on float32 copies.

@@ -81,8 +81,16 @@ class FeatNetImpl : public torch::nn::Module {
   Vgg16FeaturesImpl& encoder() { return *encoder_; }
   ScoreActivation score_activation() const { return score_; }
 
+  // Activation recomputation while training (core/models/recompute.h, models.recompute):
+  // the decoders' activations, and the encoder's within its blocks, are recomputed in
+  // backward instead of kept. Same values and gradients; less memory, more time.
+  void set_recompute(bool decoders, bool encoder);
+
  private:
+  at::Tensor RunDecoder(FeatNetDecoder decoder, const Vgg16Taps& e);
+
   ScoreActivation score_;
+  bool recompute_decoders_ = false;
   Vgg16Features encoder_{nullptr};
   FeatNetDecoder detector_{nullptr}, score_decoder_{nullptr};
 };

@@ -74,6 +74,10 @@ Status ModelOptions::Validate() const {
   if (matcher_chunk_pixels < 0) {
     return InvalidArgumentError("models.matcher_chunk_pixels: must be >= 0");
   }
+  if (recompute != "none" && recompute != "decoders" && recompute != "all") {
+    return InvalidArgumentError(fmt::format(
+        "models.recompute: must be none, decoders or all (got '{}')", recompute));
+  }
   return Status::Ok();
 }
 
@@ -89,6 +93,9 @@ void ModelOptions::VisitFields(FieldVisitor& v) {
           "ground-truth outlier rejection: planar (vehicle x-y, m), 3d (m) or 2d (px)");
   v.Field("matcher_chunk_pixels", matcher_chunk_pixels,
           "target pixels per chunk of the dense soft matcher (0: one full matrix)");
+  v.Field("recompute", recompute,
+          "recompute activations in backward to save memory: none, decoders (FeatNet's) "
+          "or all (also the VGG16 blocks of the encoder and the loss network)");
   v.Nested("vgg", vgg, "VGG16 weights for the loss network and the FeatNet encoder");
 }
 
@@ -103,6 +110,39 @@ LossReduction ModelOptions::Reduction() const {
 }
 OutlierCheck ModelOptions::Outliers() const {
   return ParseOutlierCheck(outlier_check).value_or(OutlierCheck::kPlanar);
+}
+
+Status InferenceOptions::Validate() const {
+  if (disparity != "sgbm" && disparity != "block-matching") {
+    return InvalidArgumentError(fmt::format(
+        "inference.disparity: must be sgbm or block-matching (got '{}')", disparity));
+  }
+  if (block_size < 3 || block_size % 2 == 0) {
+    return InvalidArgumentError(
+        fmt::format("inference.block_size: must be odd and >= 3 (got {})", block_size));
+  }
+  if (uniqueness_ratio < 0 || uniqueness_ratio >= 100) {
+    return InvalidArgumentError(fmt::format(
+        "inference.uniqueness_ratio: must be in [0, 100) (got {})", uniqueness_ratio));
+  }
+  if (precision != "float32" && precision != "bf16") {
+    return InvalidArgumentError(
+        fmt::format("inference.precision: must be float32 or bf16 (got '{}')", precision));
+  }
+  return Status::Ok();
+}
+
+void InferenceOptions::VisitFields(FieldVisitor& v) {
+  v.Field("disparity", disparity,
+          "disparity of each frame: sgbm (OpenCV, CPU) or block-matching (tensor ops on the "
+          "model's device)");
+  v.Field("block_size", block_size, "block matching: window side in pixels (odd)");
+  v.Field("uniqueness_ratio", uniqueness_ratio,
+          "block matching: the best cost must beat the second best by this percentage");
+  v.Field("lr_max_diff", lr_max_diff, "block matching: left-right check in pixels (< 0: off)");
+  v.Field("precision", precision, "networks at inference: float32 or bf16 (CUDA autocast)");
+  v.Field("cache_source_features", cache_source_features,
+          "a prepared source keyframe keeps its FeatNet keypoints, descriptors and scores");
 }
 
 }  // namespace noctua

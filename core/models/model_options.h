@@ -70,6 +70,10 @@ struct ModelOptions {
   // Target pixels per chunk of the dense soft matcher (bounds its memory, forward and
   // backward, to about 3 * B * N * chunk floats); 0 materialises the whole N x H W matrix.
   int64_t matcher_chunk_pixels = 8192;
+  // Activation recomputation in FeatNet's backward (core/models/recompute.h): "none";
+  // "decoders" (both decoders' activations are recomputed, not kept); "all" (the decoders,
+  // and within their blocks the FeatNet encoder and the loss network, keeping only the taps).
+  std::string recompute = "none";
   Vgg16Options vgg;
 
   // INVALID_ARGUMENT naming the field ("models.style_power: ...").
@@ -81,6 +85,32 @@ struct ModelOptions {
   ScoreActivation FeatNetScore() const;
   LossReduction Reduction() const;
   OutlierCheck Outliers() const;
+  bool RecomputeDecoders() const { return recompute == "decoders" || recompute == "all"; }
+  bool RecomputeBlocks() const { return recompute == "all"; }
+};
+
+// Learned localization at inference (noctua-localizer, noctua localize / eval): where a
+// frame's disparity comes from, the networks' precision, and what a prepared map keyframe
+// keeps so that each live frame matched against it runs the networks on the live image only.
+struct InferenceOptions {
+  // "sgbm": OpenCV StereoSGBM on the CPU (data.sgbm, as in training); "block-matching":
+  // core/models/block_matching.h in tensor ops on the model's device (the GPU when serving
+  // on one), with data.sgbm's search range and the fields below.
+  std::string disparity = "sgbm";
+  int block_size = 9;           // block matching: window side (odd)
+  int uniqueness_ratio = 15;    // block matching: percent margin of the best cost
+  int lr_max_diff = 1;          // block matching: left-right check in pixels (< 0: off)
+  // "float32", or "bf16": CUDA autocast over TransNet and FeatNet's convolutions (their heads,
+  // matching, geometry and RANSAC stay float32, as for train.precision).
+  std::string precision = "float32";
+  // A prepared source frame keeps its FeatNet keypoints, descriptors and scores (methods whose
+  // source features do not depend on the target: every FeatNet row but SumLog-E and MLP-E).
+  bool cache_source_features = true;
+
+  Status Validate() const;  // INVALID_ARGUMENT naming the field ("inference.disparity: ...")
+  void VisitFields(FieldVisitor& v);
+  bool BlockMatching() const { return disparity == "block-matching"; }
+  bool Bf16() const { return precision == "bf16"; }
 };
 
 }  // namespace noctua

@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "core/models/recompute.h"
 #include "core/models/tensor_checks.h"
 #include "core/util/files.h"
 
@@ -72,9 +73,24 @@ Vgg16Taps Vgg16FeaturesImpl::forward(const at::Tensor& x) {
   at::Tensor h = x;
   size_t k = 0;
   for (int block = 1; block <= num_blocks_; ++block) {
-    if (block > 1) h = at::max_pool2d(h, {2, 2}, {2, 2});
     const int n = block <= 2 ? 2 : 3;
-    for (int j = 0; j < n; ++j) h = at::relu(convs_[k++]->forward(h));
+    // One block: (pool), then n x (conv, ReLU). Its convolutions, held by the closure.
+    std::vector<torch::nn::Conv2d> convs(convs_.begin() + k, convs_.begin() + k + n);
+    k += n;
+    auto run = [convs, block](const std::vector<at::Tensor>& in) mutable {
+      at::Tensor y = block > 1 ? at::max_pool2d(in[0], {2, 2}, {2, 2}) : in[0];
+      for (torch::nn::Conv2d& c : convs) y = at::relu(c->forward(y));
+      return std::vector<at::Tensor>{y};
+    };
+    if (recompute_blocks_) {
+      std::vector<at::Tensor> params;
+      for (const torch::nn::Conv2d& c : convs) {
+        for (const at::Tensor& p : c->parameters()) params.push_back(p);
+      }
+      h = Recompute(run, {h}, params)[0];
+    } else {
+      h = run({h})[0];
+    }
     switch (block) {
       case 1: taps.relu1_2 = h; break;
       case 2: taps.relu2_2 = h; break;

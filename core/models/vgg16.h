@@ -48,6 +48,10 @@ class Vgg16FeaturesImpl : public torch::nn::Module {
   // x: (B, 3, H, W), H and W multiples of 2^(num_blocks - 1). No input normalisation here.
   Vgg16Taps forward(const at::Tensor& x);
 
+  // While recording gradients, keep only each block's output (the taps) and recompute the
+  // convolutions inside a block in backward (core/models/recompute.h).
+  void set_recompute_blocks(bool on) { recompute_blocks_ = on; }
+
   int num_blocks() const { return num_blocks_; }
   // The torchvision indices of the convolutions held (10 or 13 of them).
   const std::vector<int>& conv_indices() const { return indices_; }
@@ -57,6 +61,7 @@ class Vgg16FeaturesImpl : public torch::nn::Module {
   int num_blocks_;
   std::vector<int> indices_;
   std::vector<torch::nn::Conv2d> convs_;  // parallel to indices_
+  bool recompute_blocks_ = false;
 };
 TORCH_MODULE(Vgg16Features);
 

@@ -43,6 +43,7 @@ StatusOr<ModelBundle> CreateModelBundle(Method method, const NoctuaConfig& confi
   }
   if (info.uses_featnet()) {
     NOCTUA_ASSIGN_OR_RETURN(b.featnet, MakeFeatNet(vgg, config.models.FeatNetScore(), seed));
+    b.featnet->set_recompute(config.models.RecomputeDecoders(), config.models.RecomputeBlocks());
   }
   bool perceptual = false;
   for (int s = 0; s < info.num_stages; ++s) {
@@ -50,6 +51,7 @@ StatusOr<ModelBundle> CreateModelBundle(Method method, const NoctuaConfig& confi
   }
   if (for_training && perceptual) {
     NOCTUA_ASSIGN_OR_RETURN(b.loss_network, MakeLossNetwork(vgg));
+    b.loss_network->vgg().set_recompute_blocks(config.models.RecomputeBlocks());
   }
   if (b.transnet) b.transnet->to(device);
   if (b.colourspace) b.colourspace->to(device);

@@ -9,7 +9,10 @@
 #include <chrono>
 
 #include "core/features/classical_localizer.h"
+#include "core/models/autocast.h"
+#include "core/models/method_registry.h"
 #include "core/models/pair_pipeline.h"
+#include "core/models/tensor_checks.h"
 #include "core/train/tensor_mat.h"
 
 namespace noctua {
@@ -48,7 +51,35 @@ StatusOr<std::vector<PairInference>> InferSurf(const PairForward& f, const PairI
   return out;
 }
 
+// bf16 autocast over the networks when asked for and on CUDA; float32 otherwise.
+bool NetworksInBf16(const ModelBundle& bundle, const NoctuaConfig& config) {
+  return config.inference.Bf16() && bundle.device.is_cuda();
+}
+
 }  // namespace
+
+bool SourceFeaturesReusable(const ModelBundle& bundle) {
+  return bundle.featnet && !bundle.colourspace;
+}
+
+StatusOr<FeatNetOutput> InferSourceFeatures(ModelBundle& bundle, const at::Tensor& source_left,
+                                            const NoctuaConfig& config) {
+  if (!SourceFeaturesReusable(bundle)) {
+    return FailedPreconditionError(
+        fmt::format("{}: source features depend on the target", MethodName(bundle.method)));
+  }
+  torch::NoGradGuard no_grad;
+  bundle.SetTraining(false);
+  return CatchTorchErrors("source features", [&]() -> StatusOr<FeatNetOutput> {
+    AutocastScope precision(NetworksInBf16(bundle, config));
+    FeatNetOutput full = bundle.featnet->forward(source_left.to(bundle.device));
+    FeatNetOutput kept;
+    kept.keypoints = full.keypoints;
+    kept.keypoint_descriptors = full.keypoint_descriptors;
+    kept.keypoint_scores = full.keypoint_scores;
+    return kept;
+  });
+}
 
 StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
                                                 const PairInferenceInputs& in,
@@ -70,8 +101,29 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
   };
   InferTimings unused;
   InferTimings& tm = timings ? *timings : unused;
-  NOCTUA_ASSIGN_OR_RETURN(PairForward f, ForwardPair(bundle, in.source_left.to(dev),
-                                                     in.target_left.to(dev), featnet));
+  PairForward f;
+  {
+    AutocastScope precision(NetworksInBf16(bundle, config));
+    if (in.source_features != nullptr) {
+      if (!featnet || !SourceFeaturesReusable(bundle)) {
+        return FailedPreconditionError("source features given to a method that cannot reuse them");
+      }
+      // The target side of ForwardPair: TransNet (if any), then FeatNet.
+      NOCTUA_RETURN_IF_ERROR(CatchTorchErrors("target networks", [&]() -> Status {
+        f.target_input = in.target_left.to(dev);
+        if (bundle.transnet) {
+          f.transformed = bundle.transnet->forward(f.target_input);
+          f.target_input = f.transformed;
+        }
+        f.target = bundle.featnet->forward(f.target_input);
+        f.source = *in.source_features;
+        return Status::Ok();
+      }));
+    } else {
+      NOCTUA_ASSIGN_OR_RETURN(f, ForwardPair(bundle, in.source_left.to(dev),
+                                             in.target_left.to(dev), featnet));
+    }
+  }
   lap(&tm.networks_ms);
   if (!featnet) {
     auto r = InferSurf(f, in, config, ransac);

@@ -31,7 +31,23 @@ struct PairInferenceInputs {
   at::Tensor source_left, target_left;            // (B, 3, H, W) RGB [0, 1]
   at::Tensor source_disparity, target_disparity;  // (B, H, W)
   StereoCalibration calibration;                  // at this image size, shared by the batch
+  // Optional: the source images' features from InferSourceFeatures, used instead of running
+  // FeatNet on source_left (which may then be undefined). Not owned.
+  const FeatNetOutput* source_features = nullptr;
 };
+
+// True when the bundle's source features do not depend on the target image, so that a map
+// keyframe's features can be computed once (InferSourceFeatures): FeatNet methods without a
+// colourspace transform (SumLog-E and MLP-E encode the pair jointly; SumLog is left out with
+// them for simplicity).
+bool SourceFeaturesReusable(const ModelBundle& bundle);
+
+// FeatNet on source images (B, 3, H, W) without the target: keypoints, keypoint descriptors
+// and keypoint scores (the dense maps are dropped). FAILED_PRECONDITION when
+// !SourceFeaturesReusable(bundle). Under NoGradGuard, in eval mode, at config.inference's
+// precision.
+StatusOr<FeatNetOutput> InferSourceFeatures(ModelBundle& bundle, const at::Tensor& source_left,
+                                            const NoctuaConfig& config);
 
 // Where InferPairs spent its time (milliseconds, wall clock). On a CUDA device the stages
 // are separated by device synchronisations, only when timings are asked for.
@@ -42,7 +58,8 @@ struct InferTimings {
                            // for transnet-surf)
 };
 
-// Runs under NoGradGuard, in eval mode, on the bundle's device. `timings` may be null.
+// Runs under NoGradGuard, in eval mode, on the bundle's device, the networks at
+// config.inference.precision. `timings` may be null.
 StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
                                                 const PairInferenceInputs& inputs,
                                                 const NoctuaConfig& config,

@@ -25,6 +25,8 @@
 #include "core/train/model_bundle.h"
 #include "core/train/module_state.h"
 #include "core/train/training_step.h"
+#include "core/data/image_codec.h"
+#include "core/util/files.h"
 #include "tests/support/tiny_dataset.h"
 
 namespace noctua {
@@ -345,6 +347,133 @@ TEST(LocalTrainerTest, TransNetAfterFeatNetTakesItsFeatNetStageFromThePretrained
     EXPECT_NE(line.find("\"stage\":1"), std::string::npos) << line;
   }
   EXPECT_EQ(lines, 2);
+}
+
+// A map keyframe's features computed once (InferSourceFeatures) and reused give exactly the
+// matches and pose of running FeatNet on the source inside InferPairs.
+TEST(TrainingModesTest, ReusedSourceFeaturesGiveTheSameMatchesAndPose) {
+  Fixture f = Load();
+  LoaderOptions lo = f.config.data.loader;
+  lo.shuffle = false;
+  auto loader = PairLoader::Create(f.dataset, f.manifest.test, lo, f.config.data.sgbm);
+  ASSERT_TRUE(loader.ok()) << loader.status();
+  auto batch = (*loader)->Read({0, 1});
+  ASSERT_TRUE(batch.ok()) << batch.status();
+  for (Method m : {Method::kJoint, Method::kFeatNet}) {
+    StatusOr<ModelBundle> bundle = CreateModelBundle(m, f.config, at::kCPU, false, 4);
+    ASSERT_TRUE(bundle.ok()) << bundle.status();
+    ASSERT_TRUE(SourceFeaturesReusable(*bundle));
+    PairInferenceInputs in;
+    in.source_left = batch->source_left;
+    in.target_left = batch->target_left;
+    in.source_disparity = batch->source_disparity;
+    in.target_disparity = batch->target_disparity;
+    in.calibration = f.dataset.calibration.stereo;
+    auto plain = InferPairs(*bundle, in, f.config, f.config.ransac);
+    ASSERT_TRUE(plain.ok()) << plain.status();
+    StatusOr<FeatNetOutput> src = InferSourceFeatures(*bundle, batch->source_left, f.config);
+    ASSERT_TRUE(src.ok()) << src.status();
+    EXPECT_FALSE(src->descriptors.defined());  // the dense maps are not kept
+    PairInferenceInputs reuse = in;
+    reuse.source_left = at::Tensor();
+    reuse.source_features = &*src;
+    auto cached = InferPairs(*bundle, reuse, f.config, f.config.ransac);
+    ASSERT_TRUE(cached.ok()) << cached.status();
+    ASSERT_EQ(plain->size(), 2u);
+    ASSERT_EQ(cached->size(), 2u);
+    for (size_t i = 0; i < 2; ++i) {
+      const PairInference& a = (*plain)[i];
+      const PairInference& b = (*cached)[i];
+      EXPECT_EQ(a.outcome, b.outcome) << MethodName(m);
+      EXPECT_EQ(a.inliers, b.inliers) << MethodName(m);
+      EXPECT_EQ(a.candidates, b.candidates) << MethodName(m);
+      EXPECT_EQ(a.inlier_mask, b.inlier_mask) << MethodName(m);
+      ASSERT_EQ(a.target_points.size(), b.target_points.size());
+      double worst = 0;
+      for (size_t j = 0; j < a.target_points.size(); ++j) {
+        worst = std::max(worst, (a.target_points[j] - b.target_points[j]).norm());
+        worst = std::max(worst, (a.source_points[j] - b.source_points[j]).norm());
+      }
+      EXPECT_LE(worst, 1e-4) << MethodName(m);
+      EXPECT_TRUE(a.T_target_source.se3().Matrix().isApprox(b.T_target_source.se3().Matrix(), 1e-6))
+          << MethodName(m);
+    }
+  }
+  // SumLog-E encodes source and target together: its source features are not reusable.
+  StatusOr<ModelBundle> e = CreateModelBundle(Method::kSumLogE, f.config, at::kCPU, false, 4);
+  ASSERT_TRUE(e.ok()) << e.status();
+  EXPECT_FALSE(SourceFeaturesReusable(*e));
+  EXPECT_EQ(InferSourceFeatures(*e, batch->source_left, f.config).status().code(),
+            StatusCode::kFailedPrecondition);
+}
+
+// The learned Localizer: a prepared source keyframe carries its features, which the match
+// reuses with the same result as without the cache; block-matching disparity (tensor ops on
+// the model's device) localizes the same pairs through the same path.
+TEST(TrainingModesTest, LearnedLocalizerCachesKeyframeFeaturesAndMatchesOnBlockMatching) {
+  Fixture f = Load();
+  const std::string dir = ::testing::TempDir() + "/noctua_learned_localizer";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  StatusOr<ModelBundle> bundle = CreateModelBundle(Method::kJoint, f.config, at::kCPU, false, 4);
+  ASSERT_TRUE(bundle.ok()) << bundle.status();
+  Checkpoint ck;
+  ck.meta.method = "joint";
+  SaveBundle(*bundle, &ck);
+  const std::string path = dir + "/joint.ckpt";
+  ASSERT_TRUE(WriteCheckpoint(path, ck).ok());
+  auto make = [&](bool cache, const std::string& disparity) {
+    NoctuaConfig c = f.config;
+    c.inference.cache_source_features = cache;
+    c.inference.disparity = disparity;
+    LocalizerSpec spec;
+    spec.method = "joint";
+    spec.checkpoint = path;
+    return CreateLocalizer(spec, c);
+  };
+  auto cached = make(true, "sgbm"), uncached = make(false, "sgbm"), bm = make(true, "block-matching");
+  ASSERT_TRUE(cached.ok()) << cached.status();
+  ASSERT_TRUE(uncached.ok()) << uncached.status();
+  ASSERT_TRUE(bm.ok()) << bm.status();
+  auto frame = [&](const VertexId& v) {
+    StereoFrame fr;
+    fr.left = *ReadImageFile(f.dataset.layout.ImagePath(v, StereoSide::kLeft), 3);
+    fr.right = *ReadImageFile(f.dataset.layout.ImagePath(v, StereoSide::kRight), 3);
+    fr.calibration = f.dataset.calibration.stereo;
+    return fr;
+  };
+  int bm_candidates = 0;
+  for (size_t k = 0; k < 3 && k < f.manifest.test.size(); ++k) {
+    const StereoFrame s = frame(f.manifest.test[k].source), t = frame(f.manifest.test[k].target);
+    auto ps_cached = (*cached)->Prepare(s, FrameRole::kSource);
+    auto ps_plain = (*uncached)->Prepare(s, FrameRole::kSource);
+    ASSERT_TRUE(ps_cached.ok() && ps_plain.ok());
+    // 960 floats per keypoint are kept with the cache.
+    const size_t keypoints = static_cast<size_t>(s.left.width() * s.left.height() / 256);
+    EXPECT_GE((*ps_cached)->memory_bytes(), (*ps_plain)->memory_bytes() + keypoints * 960 * 4);
+    EXPECT_GT((*ps_cached)->timings().networks_ms, 0.0);
+    EXPECT_EQ((*ps_plain)->timings().networks_ms, 0.0);
+    auto pt = (*cached)->Prepare(t, FrameRole::kTarget);
+    auto pt_plain = (*uncached)->Prepare(t, FrameRole::kTarget);
+    ASSERT_TRUE(pt.ok() && pt_plain.ok());
+    auto a = (*cached)->Match(**ps_cached, **pt, f.config.ransac);
+    auto b = (*uncached)->Match(**ps_plain, **pt_plain, f.config.ransac);
+    ASSERT_TRUE(a.ok()) << a.status();
+    ASSERT_TRUE(b.ok()) << b.status();
+    EXPECT_EQ(a->outcome, b->outcome);
+    EXPECT_EQ(a->inliers, b->inliers);
+    EXPECT_EQ(a->candidates, b->candidates);
+    EXPECT_TRUE(a->T_target_source.se3().Matrix().isApprox(b->T_target_source.se3().Matrix(), 1e-6));
+    // Another localizer's frames are refused, whatever they hold.
+    EXPECT_EQ((*bm)->Match(**ps_cached, **pt, f.config.ransac).status().code(),
+              StatusCode::kInvalidArgument);
+    auto r = (*bm)->Localize(s, t, f.config.ransac);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_GT(r->timings.disparity_ms, 0.0);
+    bm_candidates += r->candidates;
+  }
+  // Block matching leaves some pixels without disparity but most keypoints keep a 3D point.
+  EXPECT_GT(bm_candidates, 0);
 }
 
 }  // namespace

@@ -11,7 +11,7 @@ build="${1:-$root/build-gpu}"
 shift || true
 targets=("$@")
 [ ${#targets[@]} -gt 0 ] || targets=(noctua noctua-coordinator noctua-worker noctua-localizer
-                                     gpu_check localize_load_bench)
+                                     gpu_check localize_load_bench stereo_bench)
 sys=/opt/sys
 if [ ! -d "$sys/usr/lib/x86_64-linux-gnu" ]; then
   mkdir -p "$sys"

@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # One GPU measurement campaign (docs/gpu.md), run on the GPU machine after tools/gpu/build.sh:
 #   tools/gpu/campaign.sh BUILD_DIR OUT_DIR [SECTIONS]
-# SECTIONS (comma-separated, default parity,speed,nccl,serve): parity, speed, reference, nccl,
-# serve (reference: bench/reference/joint_step.py, PyTorch eager in float32 and under bf16
-# autocast, next to Noctua's C++ joint step, same batch and size). Renders its own data
+# SECTIONS (comma-separated, default parity,speed,nccl,serve): parity, speed, reference,
+# memory, nccl, serve, stereo (reference: bench/reference/joint_step.py, PyTorch eager in
+# float32 and under bf16 autocast, next to Noctua's C++ joint step, same batch and size;
+# memory: the joint step's peak with activation recomputation, and the loader's pairs/s by
+# itself; stereo: SGBM on the CPU against block matching on the GPU). Renders its own data
 # (nothing large travels), writes logs and JSON into OUT_DIR (at most 8 files come back).
 set -uo pipefail
 build="$1"; out="$2"; sections="${3:-parity,speed,nccl,serve}"
@@ -69,6 +71,25 @@ if has reference; then
       --json "$out/reference-eager-$amp.json" 2>&1 | tail -n 4 | tee -a "$out/reference.log"
   done
 fi
+if has memory; then
+  log "memory: activation recomputation (512 x 384, batch 2), and the loader alone"; world large 512 384
+  for r in decoders all; do
+    "$bench/gpu_check" --config "$work/large.json" --data "$work/large" \
+      --manifest "$work/large/manifest.txt" --batch 2 --steps 5 --skip-parity \
+      --set models.recompute=$r --speed-methods joint \
+      --json "$out/memory-$r.json" --log-level warn 2>&1 | tee -a "$out/memory.log"
+  done
+  "$bench/gpu_check" --config "$work/large.json" --data "$work/large" \
+    --manifest "$work/large/manifest.txt" --batch 2 --steps 5 --skip-parity \
+    --set models.recompute=all --set train.precision=bf16 --speed-methods joint \
+    --loader-workers 1,2,4,8,16 --json "$out/memory-all-bf16.json" --log-level warn 2>&1 |
+    tee -a "$out/memory.log"
+fi
+if has stereo; then
+  log "stereo: SGBM (CPU) against block matching (GPU), 512 x 384"; world large 512 384
+  "$bench/stereo_bench" --device cuda:0 --json "$out/stereo.json" 2>&1 |
+    tee "$out/stereo.log"
+fi
 if has nccl; then
   log "NCCL world size 1 through the coordinator"; world small 128 96
   s="$work/nccl"; rm -rf "$s"; mkdir -p "$s"
@@ -97,13 +118,24 @@ if has serve; then
   cp "$work/large/run_000000/images/right/000010.png" "$p/source_right.png"
   cp "$work/large/run_000003/images/left/000010.png" "$p/target_left.png"
   cp "$work/large/run_000003/images/right/000010.png" "$p/target_right.png"
-  for c in 1 4; do
-    "$bench/localize_load_bench" --pair-dir "$p" --method joint --clients "$c" --seconds 10 \
+  # The 2026-12-14 configuration (SGBM on the CPU, float32, PNG), then each step towards the
+  # 10 ms target: raw pixels, block matching on the GPU, bf16 networks.
+  load() {  # load TAG CLIENTS [extra args]
+    local tag="$1" c="$2"; shift 2
+    echo "-- serve $tag clients $c" | tee -a "$out/serve.log"
+    "$bench/localize_load_bench" --pair-dir "$p" --method joint --clients "$c" --seconds 6 \
       --workers 2 --server-arg=--checkpoint "--server-arg=$work/joint-untrained.ckpt" \
-      --server-arg=--device --server-arg=cuda:0 2>&1 | tee -a "$out/serve.log"
-  done
+      --server-arg=--device --server-arg=cuda:0 "$@" 2>&1 | tee -a "$out/serve.log"
+  }
+  load sgbm-png 1
+  load sgbm-raw 1 --raw
+  load bm-raw 1 --raw --set inference.disparity=block-matching
+  load bm-raw-bf16 1 --raw --set inference.disparity=block-matching --set inference.precision=bf16
+  load bm-raw-bf16 4 --raw --set inference.disparity=block-matching --set inference.precision=bf16
+  load sgbm-png 4
   "$bin/noctua-localizer" --listen 127.0.0.1:0 --port-file "$work/loc.port" --method joint \
-    --checkpoint "$work/joint-untrained.ckpt" --device cuda:0 > "$work/loc.log" 2>&1 & lpid=$!
+    --checkpoint "$work/joint-untrained.ckpt" --device cuda:0 --set inference.disparity=block-matching \
+    --set inference.precision=bf16 > "$work/loc.log" 2>&1 & lpid=$!
   for _ in $(seq 300); do [ -s "$work/loc.port" ] && break; sleep 0.1; done
   for _ in 1 2 3 4 5 6; do
     "$bin/noctua" localize --server "127.0.0.1:$(cat "$work/loc.port")" --wait 120 --json \
