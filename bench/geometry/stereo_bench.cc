@@ -11,6 +11,7 @@
 //   stereo_bench [--device cpu|cuda:0] [--sizes 512x384,128x96] [--reps 50] [--warmup 5]
 //                [--data DIR [--run 0] [--frames 4]] [--hour H] [--json out.json]
 //                [--block-size 9] [--num-disparities 48] [--uniqueness 15] [--texture 2]
+//                [--lr-max-diff 1] [--support-window 15] [--min-support 0.2]
 //                [--dump DIR]   (each size's first pair, both disparity maps and the truth as
 //                                PNG and PFM)
 #include <algorithm>
@@ -289,7 +290,9 @@ int Run(const std::string& device_name, const std::string& sizes_arg, int reps, 
                            {"block_size", bm.block_size},
                            {"uniqueness_ratio", bm.uniqueness_ratio},
                            {"lr_max_diff", bm.lr_max_diff},
-                           {"texture_threshold", bm.texture_threshold}};
+                           {"texture_threshold", bm.texture_threshold},
+                           {"support_window", bm.support_window},
+                           {"min_support", bm.min_support}};
   std::printf(
       "stereo_bench: block matcher on %s, SGBM on the CPU; %d intra-op threads; %d reps "
       "after %d warm-up; pairs: %s\n",
@@ -404,6 +407,11 @@ int main(int argc, char** argv) {
   app.add_option("--texture", bm.texture_threshold, "Block matcher texture threshold")
       ->capture_default_str();
   app.add_option("--lr-max-diff", bm.lr_max_diff, "Block matcher left-right check (< 0: off)")
+      ->capture_default_str();
+  app.add_option("--support-window", bm.support_window,
+                 "Block matcher neighbourhood support window (0: off)")
+      ->capture_default_str();
+  app.add_option("--min-support", bm.min_support, "Block matcher least support fraction")
       ->capture_default_str();
   try {
     app.parse(argc, argv);
