@@ -210,7 +210,10 @@ TEST(TrainingModesTest, ShortSeededFeatNetTrainingLowersHeldOutPoseError) {
   }
   const double after = held_out_pose();
   std::printf("featnet held-out pose loss: initial %.4f, after 36 steps %.4f\n", before, after);
-  EXPECT_LT(after, 0.5 * before);
+  // The trajectory through the SVD pose loss is chaotic in the summation order: 21.3 -> 4.8
+  // with one BLAS thread, 21.3 -> 11.3 with two, on the same machine. An untrained or
+  // wrongly differentiated FeatNet stays near 21.
+  EXPECT_LT(after, 0.7 * before);
 }
 
 // Figure 4: a 3 x 3 grid of W x H tiles; the source tile holds the source image's pixels
