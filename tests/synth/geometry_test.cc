@@ -123,7 +123,9 @@ TEST(SynthGeometry, BvhClosestHitEqualsBruteForce) {
 
 TEST(SynthGeometry, RouteStaysInItsHeadingBandAndNeverComesBack) {
   SynthRouteOptions o;
-  const Route route = Route::Build(o, 1200.0, 5);
+  // The road map is not under test here; a 2 m map radius keeps its rasterisation cheap
+  // (the default 40 m costs minutes under the sanitizers).
+  const Route route = Route::Build(o, 1200.0, 5, /*map_radius=*/2.0);
   ASSERT_GE(route.length(), 1200.0 - Route::kStep);
   double lo = 1e9, hi = -1e9;
   for (double s = 0; s <= route.length(); s += 1.0) {
