@@ -17,15 +17,7 @@ if [ ! -x "$cuda/bin/nvcc" ]; then
   [ "${NOCTUA_REQUIRE_CUDA_CHECK:-0}" = 1 ] && exit 1
   exit 0
 fi
-cache="${NOCTUA_TORCH_CUDA_CACHE:-$HOME/.cache/noctua/torch-2.11.0-cuda}"
-if [ ! -f "$cache/torch/share/cmake/Torch/TorchConfig.cmake" ]; then
-  mkdir -p "$cache"
-  python3 -m pip download --quiet --no-deps --only-binary=:all: --python-version 3.11 \
-    --platform manylinux_2_28_x86_64 -d "$cache" torch==2.11.0
-  (cd "$cache" && unzip -q -o torch-2.11.0-*.whl 'torch/include/*' 'torch/lib/*' 'torch/share/*')
-  rm -f "$cache"/torch-2.11.0-*.whl
-fi
-T="$cache/torch"
+T="$("$root/tools/fetch-torch-cuda.sh")"
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   "-DCMAKE_PREFIX_PATH=$T;$T/share/cmake" -DProtobuf_INCLUDE_DIR=/usr/include \
   -DNOCTUA_WITH_NCCL=ON -DNOCTUA_WITH_GLOO=OFF -DNOCTUA_BUILD_TESTS=OFF -DNOCTUA_BUILD_BENCH=ON \
