@@ -257,7 +257,7 @@ int Main(int argc, char** argv) {
 #else
     return UnimplementedError("this build has no core/localize library");
 #endif
-  });
+  }, MatchBatcherOptions{cfg.inference.batch_max, cfg.inference.batch_wait_us});
   MetricsRegistry metrics;
 
   // Health follows the model: SERVING from the first successful load on. The flag keeps a

@@ -3,7 +3,7 @@
 # libtorch 2.11 of PyPI (the GPU machine's version), so that the GPU path cannot rot between
 # GPU runs: c10d NCCL/Store, autograd hooks, Adam state, the models (the block matcher and
 # activation recomputation included), the learned localizer, the training step, gpu_check's
-# CUDA allocator statistics and stereo_bench's device synchronisation. Objects only (a full
+# CUDA allocator statistics, the device synchronisation and stereo_bench. Objects only (a full
 # CUDA build here takes ~40 min on 2 cores; docs/gpu.md has the full one). Needs the CUDA
 # toolkit (nvcc, NCCL); without it
 # this says so and exits 0, unless NOCTUA_REQUIRE_CUDA_CHECK=1.
@@ -29,6 +29,7 @@ objects=(
   worker/CMakeFiles/noctua_worker.dir/grad_reducer.cc.o
   core/train/CMakeFiles/noctua_checkpoint.dir/module_state.cc.o
   core/models/CMakeFiles/noctua_models.dir/autocast.cc.o
+  core/models/CMakeFiles/noctua_models.dir/device_sync.cc.o
   core/models/CMakeFiles/noctua_models.dir/featnet.cc.o
   core/models/CMakeFiles/noctua_models.dir/soft_matcher.cc.o
   core/models/CMakeFiles/noctua_models.dir/block_matching.cc.o

@@ -1,17 +1,18 @@
 #include "core/localize/learned_localizer.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <mutex>
 
 #include <ATen/ATen.h>
 #include <fmt/format.h>
-#include <torch/cuda.h>
 
 #include "core/config/config.h"
 #include "core/data/disparity.h"
 #include "core/data/sha256.h"
 #include "core/models/block_matching.h"
+#include "core/models/device_sync.h"
 #include "core/models/method_registry.h"
 #include "core/models/tensor_checks.h"
 #include "core/train/model_bundle.h"
@@ -111,6 +112,60 @@ class LearnedLocalizerImpl final : public Localizer {
 
   StatusOr<LocalizationResult> Match(const PreparedFrame& source, const PreparedFrame& target,
                                      const RansacOptions& ransac) const override {
+    NOCTUA_ASSIGN_OR_RETURN(FramePair pair, CheckPair(source, target));
+    return std::move(RunBatch({pair}, ransac).at(0));
+  }
+
+  std::vector<StatusOr<LocalizationResult>> MatchBatch(const std::vector<PairRef>& pairs,
+                                                       const RansacOptions& ransac) const override {
+    std::vector<StatusOr<LocalizationResult>> out(pairs.size(), InternalError("not matched"));
+    // Pairs of one size, calibration and kind of source (with or without kept features) share
+    // a batch; the groups keep the callers' order.
+    std::vector<std::vector<size_t>> groups;
+    std::vector<FramePair> checked(pairs.size());
+    for (size_t i = 0; i < pairs.size(); ++i) {
+      if (pairs[i].source == nullptr || pairs[i].target == nullptr) {
+        out[i] = InvalidArgumentError("MatchBatch: a pair without its frames");
+        continue;
+      }
+      StatusOr<FramePair> p = CheckPair(*pairs[i].source, *pairs[i].target);
+      if (!p.ok()) {
+        out[i] = p.status();
+        continue;
+      }
+      checked[i] = *p;
+      auto same = [&](size_t j) {
+        const LearnedFrame& a = *checked[j].source;
+        const LearnedFrame& b = *p->source;
+        return a.width() == b.width() && a.height() == b.height() &&
+               SameCalibration(a.calibration, b.calibration) &&
+               a.has_features() == b.has_features();
+      };
+      auto g = std::find_if(groups.begin(), groups.end(),
+                            [&](const std::vector<size_t>& group) { return same(group[0]); });
+      if (g == groups.end()) {
+        groups.push_back({i});
+      } else {
+        g->push_back(i);
+      }
+    }
+    for (const std::vector<size_t>& group : groups) {
+      std::vector<FramePair> batch;
+      for (size_t i : group) batch.push_back(checked[i]);
+      std::vector<StatusOr<LocalizationResult>> r = RunBatch(batch, ransac);
+      for (size_t k = 0; k < group.size(); ++k) out[group[k]] = std::move(r[k]);
+    }
+    return out;
+  }
+
+ private:
+  struct FramePair {
+    const LearnedFrame* source = nullptr;
+    const LearnedFrame* target = nullptr;
+  };
+
+  // The frames of one pair as this localizer prepared them, or why they cannot be matched.
+  StatusOr<FramePair> CheckPair(const PreparedFrame& source, const PreparedFrame& target) const {
     const auto* s = dynamic_cast<const LearnedFrame*>(&source);
     const auto* t = dynamic_cast<const LearnedFrame*>(&target);
     if (!s || !t || s->owner() != this || t->owner() != this) {
@@ -127,39 +182,79 @@ class LearnedLocalizerImpl final : public Localizer {
     if (!SameCalibration(s->calibration, t->calibration)) {
       return InvalidArgumentError("source and target calibrations differ (one camera expected)");
     }
-    LocalizationResult result;
-    result.method = std::string(method());
-    result.model_version = version_;
-    result.timings += s->timings();
-    result.timings += t->timings();
+    return FramePair{s, t};
+  }
+
+  // Checked pairs of one size and calibration whose sources all keep features or all do not:
+  // one InferPairs over the stacked images. Element k answers pairs[k]; an error of the batch
+  // is every pair's.
+  std::vector<StatusOr<LocalizationResult>> RunBatch(const std::vector<FramePair>& pairs,
+                                                     const RansacOptions& ransac) const {
+    std::vector<StatusOr<LocalizationResult>> out;
+    auto fail = [&](const Status& s) {
+      out.assign(pairs.size(), s);
+      return std::move(out);
+    };
+    const LearnedFrame& first = *pairs.at(0).source;
     PairInferenceInputs in;
-    in.source_left = s->image;
-    in.target_left = t->image;
-    in.source_disparity = s->disparity;
-    in.target_disparity = t->disparity;
-    in.calibration = s->calibration;
-    if (s->has_features()) in.source_features = &s->features;
+    in.calibration = first.calibration;
+    FeatNetOutput features;
+    Status stacked = CatchTorchErrors("batch", [&]() -> Status {
+      auto cat = [&](auto member) {
+        std::vector<at::Tensor> parts;
+        for (const FramePair& p : pairs) parts.push_back(member(p));
+        return parts.size() == 1 ? parts[0] : at::cat(parts, 0);
+      };
+      in.source_left = cat([](const FramePair& p) { return p.source->image; });
+      in.target_left = cat([](const FramePair& p) { return p.target->image; });
+      in.source_disparity = cat([](const FramePair& p) { return p.source->disparity; });
+      in.target_disparity = cat([](const FramePair& p) { return p.target->disparity; });
+      if (first.has_features()) {
+        features.keypoints = cat([](const FramePair& p) { return p.source->features.keypoints; });
+        features.keypoint_descriptors =
+            cat([](const FramePair& p) { return p.source->features.keypoint_descriptors; });
+        features.keypoint_scores =
+            cat([](const FramePair& p) { return p.source->features.keypoint_scores; });
+        in.source_features = &features;
+      }
+      return Status::Ok();
+    });
+    if (!stacked.ok()) return fail(stacked);
     std::vector<PairInference> r;
     InferTimings stages;
     {
       std::lock_guard<std::mutex> lock(mu_);
-      NOCTUA_ASSIGN_OR_RETURN(r, InferPairs(bundle_, in, config_, ransac, &stages));
+      StatusOr<std::vector<PairInference>> inferred =
+          InferPairs(bundle_, in, config_, ransac, &stages);
+      if (!inferred.ok()) return fail(inferred.status());
+      r = std::move(*inferred);
     }
-    result.timings.networks_ms += stages.networks_ms;
-    result.timings.matching_ms += stages.matching_ms;
-    result.timings.ransac_ms += stages.ransac_ms;
-    PairInference& p = r.at(0);
-    result.outcome = p.outcome;
-    result.T_target_source = p.T_target_source;
-    result.inliers = p.inliers;
-    result.candidates = p.candidates;
-    result.source_points = std::move(p.source_points);
-    result.target_points = std::move(p.target_points);
-    result.inlier_mask = std::move(p.inlier_mask);
-    return result;
+    if (r.size() != pairs.size()) {
+      return fail(InternalError(fmt::format("InferPairs answered {} of {} pairs", r.size(),
+                                            pairs.size())));
+    }
+    for (size_t k = 0; k < pairs.size(); ++k) {
+      LocalizationResult result;
+      result.method = std::string(method());
+      result.model_version = version_;
+      result.timings += pairs[k].source->timings();
+      result.timings += pairs[k].target->timings();
+      result.timings.networks_ms += stages.networks_ms;
+      result.timings.matching_ms += stages.matching_ms;
+      result.timings.ransac_ms += stages.ransac_ms;
+      PairInference& p = r[k];
+      result.outcome = p.outcome;
+      result.T_target_source = p.T_target_source;
+      result.inliers = p.inliers;
+      result.candidates = p.candidates;
+      result.source_points = std::move(p.source_points);
+      result.target_points = std::move(p.target_points);
+      result.inlier_mask = std::move(p.inlier_mask);
+      out.push_back(std::move(result));
+    }
+    return out;
   }
 
- private:
   // (1, H, W) disparity of the frame's left image on the model's device: OpenCV SGBM on the
   // CPU, or block matching in tensor ops on the device (config.inference.disparity).
   StatusOr<at::Tensor> FrameDisparity(const StereoFrame& frame) const {
@@ -187,11 +282,7 @@ class LearnedLocalizerImpl final : public Localizer {
   }
 
   // Waits for the device so that stage timings charge each stage its own work.
-  void Synchronize() const {
-    if (bundle_.device.is_cuda()) {
-      torch::cuda::synchronize(bundle_.device.has_index() ? bundle_.device.index() : -1);
-    }
-  }
+  void Synchronize() const { SynchronizeDevice(bundle_.device); }
 
   mutable std::mutex mu_;            // serialises network runs on the bundle
   mutable ModelBundle bundle_;

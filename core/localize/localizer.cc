@@ -34,6 +34,20 @@ Status ValidateStereoFrame(const StereoFrame& frame, int size_multiple, std::str
   return Status::Ok();
 }
 
+std::vector<StatusOr<LocalizationResult>> Localizer::MatchBatch(
+    const std::vector<PairRef>& pairs, const RansacOptions& ransac) const {
+  std::vector<StatusOr<LocalizationResult>> out;
+  out.reserve(pairs.size());
+  for (const PairRef& p : pairs) {
+    if (p.source == nullptr || p.target == nullptr) {
+      out.emplace_back(InvalidArgumentError("MatchBatch: a pair without its frames"));
+    } else {
+      out.push_back(Match(*p.source, *p.target, ransac));
+    }
+  }
+  return out;
+}
+
 StatusOr<LocalizationResult> Localizer::Localize(const StereoFrame& source,
                                                  const StereoFrame& target,
                                                  const RansacOptions& ransac) const {

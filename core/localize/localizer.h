@@ -104,6 +104,19 @@ class Localizer {
                                              const PreparedFrame& target,
                                              const RansacOptions& ransac) const = 0;
 
+  // One pair of a MatchBatch; the frames are not owned.
+  struct PairRef {
+    const PreparedFrame* source = nullptr;
+    const PreparedFrame* target = nullptr;
+  };
+  // Matches several pairs under the same RANSAC options; element i answers pairs[i] exactly as
+  // Match would (an error for that pair alone). The learned methods run pairs of one size and
+  // calibration through the networks and the matcher as one batch, and each such result's
+  // network, matching and RANSAC timings are those of the whole batch; this default matches
+  // the pairs one by one.
+  virtual std::vector<StatusOr<LocalizationResult>> MatchBatch(
+      const std::vector<PairRef>& pairs, const RansacOptions& ransac) const;
+
   // Prepare both, then Match.
   StatusOr<LocalizationResult> Localize(const StereoFrame& source, const StereoFrame& target,
                                         const RansacOptions& ransac) const;

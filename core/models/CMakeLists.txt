@@ -17,6 +17,7 @@ target_link_libraries(noctua_config PUBLIC noctua_models_base)
 if(NOCTUA_WITH_TORCH)
   add_library(noctua_models
     autocast.cc
+    device_sync.cc
     recompute.cc
     tensor_checks.cc
     tensor_file.cc

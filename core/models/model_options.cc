@@ -129,6 +129,14 @@ Status InferenceOptions::Validate() const {
     return InvalidArgumentError(
         fmt::format("inference.precision: must be float32 or bf16 (got '{}')", precision));
   }
+  if (batch_max < 1 || batch_max > 256) {
+    return InvalidArgumentError(
+        fmt::format("inference.batch_max: must be in [1, 256] (got {})", batch_max));
+  }
+  if (batch_wait_us < 0 || batch_wait_us > 1000000) {
+    return InvalidArgumentError(fmt::format(
+        "inference.batch_wait_us: must be in [0, 1000000] (got {})", batch_wait_us));
+  }
   return Status::Ok();
 }
 
@@ -143,6 +151,11 @@ void InferenceOptions::VisitFields(FieldVisitor& v) {
   v.Field("precision", precision, "networks at inference: float32 or bf16 (CUDA autocast)");
   v.Field("cache_source_features", cache_source_features,
           "a prepared source keyframe keeps its FeatNet keypoints, descriptors and scores");
+  v.Field("batch_max", batch_max,
+          "LocalizePair: concurrent requests matched as one network batch of up to this many "
+          "pairs (1: off)");
+  v.Field("batch_wait_us", batch_wait_us,
+          "LocalizePair: how long a batch that is not full waits for more requests (0: none)");
 }
 
 }  // namespace noctua

@@ -106,6 +106,12 @@ struct InferenceOptions {
   // A prepared source frame keeps its FeatNet keypoints, descriptors and scores (methods whose
   // source features do not depend on the target: every FeatNet row but SumLog-E and MLP-E).
   bool cache_source_features = true;
+  // LocalizePair: concurrent requests are matched as one network batch of up to this many
+  // pairs (core/localize/match_batcher.h); 1 matches each request on its own.
+  int batch_max = 1;
+  // How long a batch that is not full waits for more requests, microseconds. 0: it takes
+  // what is queued when the device is free, so a lone request waits for nothing.
+  int batch_wait_us = 0;
 
   Status Validate() const;  // INVALID_ARGUMENT naming the field ("inference.disparity: ...")
   void VisitFields(FieldVisitor& v);

@@ -4,12 +4,12 @@
 #include <fmt/format.h>
 #include <opencv2/core.hpp>
 #include <torch/csrc/autograd/grad_mode.h>
-#include <torch/cuda.h>
 
 #include <chrono>
 
 #include "core/features/classical_localizer.h"
 #include "core/models/autocast.h"
+#include "core/models/device_sync.h"
 #include "core/models/method_registry.h"
 #include "core/models/pair_pipeline.h"
 #include "core/models/tensor_checks.h"
@@ -94,7 +94,7 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
   auto t = std::chrono::steady_clock::now();
   auto lap = [&](double* ms) {
     if (timings == nullptr) return;
-    if (dev.is_cuda()) torch::cuda::synchronize(dev.has_index() ? dev.index() : -1);
+    SynchronizeDevice(dev);
     const auto now = std::chrono::steady_clock::now();
     *ms += std::chrono::duration<double, std::milli>(now - t).count();
     t = now;

@@ -9,7 +9,7 @@ add_library(noctua_localizer_service
   keyframe_cache.cc
   localization_service.cc)
 target_link_libraries(noctua_localizer_service
-  PUBLIC noctua_localization_convert noctua_proto noctua_data noctua_geometry noctua_util
+  PUBLIC noctua_localize_base noctua_localization_convert noctua_proto noctua_data noctua_geometry noctua_util
          gRPC::grpc++ Threads::Threads
   PRIVATE fmt::fmt spdlog::spdlog)
 noctua_target_warnings(noctua_localizer_service)

@@ -186,7 +186,7 @@ Status LocalizationService::Localize(const grpc::CallbackServerContext& context,
                             return localizer.Prepare(decoded.target, FrameRole::kTarget);
                           }));
   NOCTUA_ASSIGN_OR_RETURN(LocalizationResult result, Guarded("match", [&] {
-                            return localizer.Match(*source, *target, decoded.ransac);
+                            return model->Match(*source, *target, decoded.ransac);
                           }));
   // The result's timings hold both frames' Prepare and the match; a cached keyframe's Prepare
   // was not spent on this request.

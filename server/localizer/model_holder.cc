@@ -19,10 +19,20 @@ Status ModelHolder::Load(const LocalizerSpec& spec) {
   auto model = std::make_shared<LoadedModel>();
   model->localizer = std::shared_ptr<const Localizer>(std::move(*built));
   model->spec = spec;
+  if (batching_.max_batch > 1) {
+    model->batcher = std::make_shared<MatchBatcher>(model->localizer.get(), batching_);
+  }
   std::lock_guard<std::mutex> lock(mu_);
   model->generation = ++generation_;
   current_ = std::move(model);
   return Status::Ok();
+}
+
+StatusOr<LocalizationResult> LoadedModel::Match(const PreparedFrame& source,
+                                                const PreparedFrame& target,
+                                                const RansacOptions& ransac) const {
+  if (batcher) return batcher->Match(source, target, ransac);
+  return localizer->Match(source, target, ransac);
 }
 
 std::shared_ptr<const LoadedModel> ModelHolder::Current() const {

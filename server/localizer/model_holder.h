@@ -16,6 +16,7 @@
 #include <string>
 
 #include "core/localize/localizer.h"
+#include "core/localize/match_batcher.h"
 #include "core/util/status.h"
 
 namespace noctua {
@@ -24,13 +25,23 @@ struct LoadedModel {
   std::shared_ptr<const Localizer> localizer;
   LocalizerSpec spec;
   uint64_t generation = 0;  // 1 for the first model, +1 per successful load
+  // Gathers concurrent requests' matches into batches; null when batching is off. Declared
+  // after `localizer` so that it stops (finishing its queue) before the localizer goes; a
+  // copy of the model shares both.
+  std::shared_ptr<MatchBatcher> batcher;
+
+  // Match through the batcher when there is one.
+  StatusOr<LocalizationResult> Match(const PreparedFrame& source, const PreparedFrame& target,
+                                     const RansacOptions& ransac) const;
 };
 
 class ModelHolder {
  public:
   using Factory = std::function<StatusOr<std::unique_ptr<Localizer>>(const LocalizerSpec&)>;
 
-  explicit ModelHolder(Factory factory) : factory_(std::move(factory)) {}
+  // `batching.max_batch` > 1 gives every loaded model a MatchBatcher.
+  explicit ModelHolder(Factory factory, MatchBatcherOptions batching = {1, 0})
+      : factory_(std::move(factory)), batching_(batching) {}
 
   // Builds a localizer for `spec` and swaps it in. On error nothing changes.
   Status Load(const LocalizerSpec& spec);
@@ -39,6 +50,7 @@ class ModelHolder {
 
  private:
   Factory factory_;
+  const MatchBatcherOptions batching_;
   std::mutex load_mu_;  // one load at a time (building may take seconds)
   mutable std::mutex mu_;
   std::shared_ptr<const LoadedModel> current_;

@@ -5,6 +5,10 @@ noctua_add_test(localization_convert_test
   SOURCES localization_convert_test.cc
   LIBS noctua_localization_convert noctua_data
   TIMEOUT 120)
+noctua_add_test(match_batcher_test
+  SOURCES match_batcher_test.cc
+  LIBS noctua_localize_base
+  TIMEOUT 120)
 noctua_add_test(localizer_metrics_queue_test
   SOURCES metrics_and_queue_test.cc
   LIBS noctua_localizer_service

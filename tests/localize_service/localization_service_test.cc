@@ -355,6 +355,49 @@ TEST(LocalizationServiceTest, EveryBadInputIsInvalidArgumentAndTheNextGoodReques
   EXPECT_TRUE(h.LocalizePair(good, &response).ok());
 }
 
+// inference.batch_max: requests held at the gate and let go together reach the MatchBatcher
+// together; each gets the answer it gets alone.
+TEST(LocalizationServiceTest, ConcurrentRequestsShareMatchBatchesAndGetTheirOwnAnswers) {
+  LocalizationServiceOptions options = ServiceHarness::DefaultOptions();
+  options.workers = 4;
+  ServiceHarness h(options, "", "sift", MatchBatcherOptions{4, 300000});
+  std::unique_ptr<Localizer> local = LocalSift();
+  const std::vector<TestPair> pairs = {MakeTestPair(), MakeTestPair(0.5, -0.2, -4.0),
+                                       MakeTestPair(0.2, 0.3, 2.0), MakeTestPair(0.6, 0.0, -1.0)};
+  std::vector<LocalizationResult> expected;
+  for (const TestPair& p : pairs) {
+    StatusOr<LocalizationResult> r = local->Localize(p.source, p.target, TestConfig().ransac);
+    ASSERT_TRUE(r.ok()) << r.status();
+    expected.push_back(*r);
+  }
+  h.gate().Close();
+  std::vector<grpc::Status> statuses(pairs.size());
+  std::vector<v1::LocalizePairResponse> responses(pairs.size());
+  std::vector<std::thread> threads;
+  for (size_t i = 0; i < pairs.size(); ++i) {
+    threads.emplace_back(
+        [&, i] { statuses[i] = h.LocalizePair(PngRequest(pairs[i]), &responses[i]); });
+  }
+  ASSERT_TRUE(h.gate().WaitForArrivals(static_cast<int>(pairs.size()), 30));
+  h.gate().Open();
+  for (std::thread& t : threads) t.join();
+  for (size_t i = 0; i < pairs.size(); ++i) {
+    ASSERT_TRUE(statuses[i].ok()) << statuses[i].error_message();
+    EXPECT_EQ(responses[i].inliers(), expected[i].inliers) << i;
+    EXPECT_EQ(responses[i].candidates(), expected[i].candidates) << i;
+    EXPECT_LT(
+        (MatrixOf(responses[i]) - expected[i].T_target_source.se3().Matrix()).cwiseAbs().maxCoeff(),
+        1e-9)
+        << i;
+  }
+  std::shared_ptr<const LoadedModel> model = h.models().Current();
+  ASSERT_TRUE(model && model->batcher);
+  const MatchBatcher::Stats stats = model->batcher->stats();
+  EXPECT_EQ(stats.pairs, 4);
+  EXPECT_GE(stats.largest, 2);  // a 300 ms window: the four released together share batches
+  EXPECT_LT(stats.batches, 4);
+}
+
 TEST(LocalizationServiceTest, AFullQueueAnswersResourceExhausted) {
   LocalizationServiceOptions options = ServiceHarness::DefaultOptions();
   options.workers = 1;

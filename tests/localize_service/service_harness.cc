@@ -62,12 +62,12 @@ LocalizationServiceOptions ServiceHarness::DefaultOptions() {
 }
 
 ServiceHarness::ServiceHarness(LocalizationServiceOptions options, const std::string& token,
-                               const std::string& method)
+                               const std::string& method, MatchBatcherOptions batching)
     : models_([gate = gate_](const LocalizerSpec& spec) -> StatusOr<std::unique_ptr<Localizer>> {
         NOCTUA_ASSIGN_OR_RETURN(std::unique_ptr<Localizer> inner,
                                 CreateLocalizer(spec, TestConfig()));
         return std::unique_ptr<Localizer>(std::make_unique<GatedLocalizer>(std::move(inner), gate));
-      }) {
+      }, batching) {
   const int64_t max_message = options.limits.MaxMessageBytes();
   service_ = std::make_unique<LocalizationService>(std::move(options), &models_,
                                                    token.empty() ? TokenChecker()

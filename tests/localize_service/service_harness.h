@@ -50,6 +50,10 @@ class GatedLocalizer final : public Localizer {
                                      const RansacOptions& ransac) const override {
     return inner_->Match(source, target, ransac);
   }
+  std::vector<StatusOr<LocalizationResult>> MatchBatch(const std::vector<PairRef>& pairs,
+                                                       const RansacOptions& ransac) const override {
+    return inner_->MatchBatch(pairs, ransac);
+  }
 
  private:
   std::unique_ptr<Localizer> inner_;
@@ -62,8 +66,10 @@ NoctuaConfig TestConfig();
 class ServiceHarness {
  public:
   // Starts serving `method` (a classical one needs no checkpoint). `token` empty: no token.
+  // `batching` as ModelHolder takes it (max_batch 1: off).
   explicit ServiceHarness(LocalizationServiceOptions options = DefaultOptions(),
-                          const std::string& token = "", const std::string& method = "sift");
+                          const std::string& token = "", const std::string& method = "sift",
+                          MatchBatcherOptions batching = {1, 0});
   ~ServiceHarness();
 
   static LocalizationServiceOptions DefaultOptions();

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <set>
 #include <string>
+#include <thread>
 
 #include <ATen/ATen.h>
 #include <gtest/gtest.h>
@@ -18,6 +19,7 @@
 #include "core/data/utias_layout.h"
 #include "core/localize/evaluation.h"
 #include "core/localize/localizer.h"
+#include "core/localize/match_batcher.h"
 #include "core/train/checkpoint.h"
 #include "core/train/figure.h"
 #include "core/train/local_trainer.h"
@@ -413,18 +415,36 @@ TEST(TrainingModesTest, ReusedSourceFeaturesGiveTheSameMatchesAndPose) {
 // The learned Localizer: a prepared source keyframe carries its features, which the match
 // reuses with the same result as without the cache; block-matching disparity (tensor ops on
 // the model's device) localizes the same pairs through the same path.
-TEST(TrainingModesTest, LearnedLocalizerCachesKeyframeFeaturesAndMatchesOnBlockMatching) {
-  Fixture f = Load();
-  const std::string dir = ::testing::TempDir() + "/noctua_learned_localizer";
+// An untrained joint checkpoint (seed 4) in a fresh directory `name` under the test's
+// temporary directory; its path.
+std::string WriteUntrainedJoint(const Fixture& f, const std::string& name) {
+  const std::string dir = ::testing::TempDir() + "/" + name;
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   StatusOr<ModelBundle> bundle = CreateModelBundle(Method::kJoint, f.config, at::kCPU, false, 4);
-  ASSERT_TRUE(bundle.ok()) << bundle.status();
+  EXPECT_TRUE(bundle.ok()) << bundle.status();
+  if (!bundle.ok()) return "";
   Checkpoint ck;
   ck.meta.method = "joint";
   SaveBundle(*bundle, &ck);
   const std::string path = dir + "/joint.ckpt";
-  ASSERT_TRUE(WriteCheckpoint(path, ck).ok());
+  EXPECT_TRUE(WriteCheckpoint(path, ck).ok());
+  return path;
+}
+
+// The fixture's stereo frame at vertex v, as the service would decode it.
+StereoFrame FrameAt(const Fixture& f, const VertexId& v) {
+  StereoFrame fr;
+  fr.left = *ReadImageFile(f.dataset.layout.ImagePath(v, StereoSide::kLeft), 3);
+  fr.right = *ReadImageFile(f.dataset.layout.ImagePath(v, StereoSide::kRight), 3);
+  fr.calibration = f.dataset.calibration.stereo;
+  return fr;
+}
+
+TEST(TrainingModesTest, LearnedLocalizerCachesKeyframeFeaturesAndMatchesOnBlockMatching) {
+  Fixture f = Load();
+  const std::string path = WriteUntrainedJoint(f, "noctua_learned_localizer");
+  ASSERT_FALSE(path.empty());
   auto make = [&](bool cache, const std::string& disparity) {
     NoctuaConfig c = f.config;
     c.inference.cache_source_features = cache;
@@ -438,16 +458,10 @@ TEST(TrainingModesTest, LearnedLocalizerCachesKeyframeFeaturesAndMatchesOnBlockM
   ASSERT_TRUE(cached.ok()) << cached.status();
   ASSERT_TRUE(uncached.ok()) << uncached.status();
   ASSERT_TRUE(bm.ok()) << bm.status();
-  auto frame = [&](const VertexId& v) {
-    StereoFrame fr;
-    fr.left = *ReadImageFile(f.dataset.layout.ImagePath(v, StereoSide::kLeft), 3);
-    fr.right = *ReadImageFile(f.dataset.layout.ImagePath(v, StereoSide::kRight), 3);
-    fr.calibration = f.dataset.calibration.stereo;
-    return fr;
-  };
   int bm_candidates = 0;
   for (size_t k = 0; k < 3 && k < f.manifest.test.size(); ++k) {
-    const StereoFrame s = frame(f.manifest.test[k].source), t = frame(f.manifest.test[k].target);
+    const StereoFrame s = FrameAt(f, f.manifest.test[k].source);
+    const StereoFrame t = FrameAt(f, f.manifest.test[k].target);
     auto ps_cached = (*cached)->Prepare(s, FrameRole::kSource);
     auto ps_plain = (*uncached)->Prepare(s, FrameRole::kSource);
     ASSERT_TRUE(ps_cached.ok() && ps_plain.ok());
@@ -477,6 +491,89 @@ TEST(TrainingModesTest, LearnedLocalizerCachesKeyframeFeaturesAndMatchesOnBlockM
   }
   // Block matching leaves some pixels without disparity but most keypoints keep a 3D point.
   EXPECT_GT(bm_candidates, 0);
+}
+
+// Batched matching: MatchBatch answers each pair as Match does on its own (the networks and
+// the matcher see a stacked batch; each pair's RANSAC is the same), a bad pair fails alone,
+// and the MatchBatcher's callers on three threads get the serial answers.
+TEST(TrainingModesTest, LearnedMatchBatchAnswersEachPairAsMatchAlone) {
+  Fixture f = Load();
+  const std::string path = WriteUntrainedJoint(f, "noctua_learned_match_batch");
+  ASSERT_FALSE(path.empty());
+  ASSERT_GE(f.manifest.test.size(), 3u);
+  for (const bool cache : {true, false}) {
+    SCOPED_TRACE(cache ? "source features kept" : "source features recomputed");
+    NoctuaConfig c = f.config;
+    c.inference.cache_source_features = cache;
+    LocalizerSpec spec;
+    spec.method = "joint";
+    spec.checkpoint = path;
+    StatusOr<std::unique_ptr<Localizer>> localizer = CreateLocalizer(spec, c);
+    ASSERT_TRUE(localizer.ok()) << localizer.status();
+    std::vector<std::shared_ptr<const PreparedFrame>> sources, targets;
+    std::vector<LocalizationResult> alone;
+    for (size_t k = 0; k < 3; ++k) {
+      auto ps = (*localizer)->Prepare(FrameAt(f, f.manifest.test[k].source), FrameRole::kSource);
+      auto pt = (*localizer)->Prepare(FrameAt(f, f.manifest.test[k].target), FrameRole::kTarget);
+      ASSERT_TRUE(ps.ok() && pt.ok());
+      sources.push_back(*ps);
+      targets.push_back(*pt);
+      auto r = (*localizer)->Match(**ps, **pt, c.ransac);
+      ASSERT_TRUE(r.ok()) << r.status();
+      alone.push_back(*r);
+    }
+    auto same = [&](const LocalizationResult& a, const LocalizationResult& b) {
+      EXPECT_EQ(a.outcome, b.outcome);
+      EXPECT_EQ(a.inliers, b.inliers);
+      EXPECT_EQ(a.candidates, b.candidates);
+      EXPECT_EQ(a.inlier_mask, b.inlier_mask);
+      ASSERT_EQ(a.source_points.size(), b.source_points.size());
+      for (size_t i = 0; i < a.source_points.size(); ++i) {
+        EXPECT_LT((a.source_points[i] - b.source_points[i]).norm(), 1e-4);
+        EXPECT_LT((a.target_points[i] - b.target_points[i]).norm(), 1e-3);
+      }
+      EXPECT_TRUE(a.T_target_source.se3().Matrix().isApprox(b.T_target_source.se3().Matrix(),
+                                                            1e-4));
+    };
+    // Pair 1 twice, and a pair with its roles swapped in the middle.
+    std::vector<Localizer::PairRef> pairs = {{sources[0].get(), targets[0].get()},
+                                             {sources[1].get(), targets[1].get()},
+                                             {targets[2].get(), sources[2].get()},
+                                             {sources[2].get(), targets[2].get()},
+                                             {sources[1].get(), targets[1].get()}};
+    std::vector<StatusOr<LocalizationResult>> batch = (*localizer)->MatchBatch(pairs, c.ransac);
+    ASSERT_EQ(batch.size(), pairs.size());
+    EXPECT_EQ(batch[2].status().code(), StatusCode::kInvalidArgument) << batch[2].status();
+    const size_t expected[] = {0, 1, 99, 2, 1};
+    for (size_t i : {0, 1, 3, 4}) {
+      ASSERT_TRUE(batch[i].ok()) << i << ": " << batch[i].status();
+      SCOPED_TRACE(i);
+      same(*batch[i], alone[expected[i]]);
+    }
+    if (!cache) {
+      // One InferPairs ran the four: without kept features no Prepare ran a network, so each
+      // result's network time is exactly the batch's.
+      for (size_t i : {1, 3, 4}) {
+        EXPECT_EQ(batch[i]->timings.networks_ms, batch[0]->timings.networks_ms);
+      }
+      EXPECT_GT(batch[0]->timings.networks_ms, 0.0);
+    }
+    // Through the batcher, from three threads at once.
+    MatchBatcher batcher(localizer->get(), {4, 20000});
+    std::vector<StatusOr<LocalizationResult>> got(3, InternalError("no answer"));
+    std::vector<std::thread> threads;
+    for (size_t k = 0; k < 3; ++k) {
+      threads.emplace_back(
+          [&, k] { got[k] = batcher.Match(*sources[k], *targets[k], c.ransac); });
+    }
+    for (std::thread& t : threads) t.join();
+    for (size_t k = 0; k < 3; ++k) {
+      ASSERT_TRUE(got[k].ok()) << got[k].status();
+      SCOPED_TRACE(k);
+      same(*got[k], alone[k]);
+    }
+    EXPECT_EQ(batcher.stats().pairs, 3);
+  }
 }
 
 }  // namespace
