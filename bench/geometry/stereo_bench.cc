@@ -28,9 +28,6 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
-#ifdef NOCTUA_TORCH_CUDA
-#include <torch/cuda.h>
-#endif
 
 #include "core/data/disparity.h"
 #include "core/data/image.h"
@@ -39,6 +36,7 @@
 #include "core/data/utias_layout.h"
 #include "core/geometry/camera_options.h"
 #include "core/models/block_matching.h"
+#include "core/models/device_sync.h"
 #include "core/util/files.h"
 
 namespace noctua {
@@ -46,13 +44,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-void Sync(const at::Device& d) {
-#ifdef NOCTUA_TORCH_CUDA
-  if (d.is_cuda()) torch::cuda::synchronize(d.index() < 0 ? -1 : d.index());
-#else
-  (void)d;
-#endif
-}
+void Sync(const at::Device& d) { SynchronizeDevice(d); }
 
 struct Pair {
   std::string name;  // "rendered" or the vertex

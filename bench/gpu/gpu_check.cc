@@ -33,13 +33,13 @@
 #include <torch/utils.h>
 #ifdef NOCTUA_TORCH_CUDA
 #include <c10/cuda/CUDACachingAllocator.h>
-#include <torch/cuda.h>
 #endif
 
 #include "core/config/command_line.h"
 #include "core/data/loader.h"
 #include "core/data/manifest.h"
 #include "core/data/utias_layout.h"
+#include "core/models/device_sync.h"
 #include "core/models/method_registry.h"
 #include "core/train/checkpoint.h"
 #include "core/train/model_bundle.h"
@@ -52,13 +52,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-void Sync(const at::Device& d) {
-#ifdef NOCTUA_TORCH_CUDA
-  if (d.is_cuda()) torch::cuda::synchronize(d.index() < 0 ? -1 : d.index());
-#else
-  (void)d;
-#endif
-}
+void Sync(const at::Device& d) { SynchronizeDevice(d); }
 
 void ResetPeak(const at::Device& d) {
 #ifdef NOCTUA_TORCH_CUDA
