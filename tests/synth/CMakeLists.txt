@@ -9,3 +9,4 @@ noctua_add_test(synth_test
   LIBS noctua_synth noctua_data noctua_config
   TIMEOUT 300)
 target_compile_definitions(synth_test PRIVATE NOCTUA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+noctua_sanitizer_optimize(synth_test)

@@ -18,3 +18,4 @@ target_link_libraries(noctua_synth
   PUBLIC noctua_data noctua_geometry noctua_util Eigen3::Eigen
   PRIVATE opencv_core opencv_imgproc opencv_features2d Threads::Threads)
 noctua_target_warnings(noctua_synth)
+noctua_sanitizer_optimize(noctua_synth)
