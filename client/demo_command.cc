@@ -80,7 +80,7 @@ int RunDemo(const CommonFlags& common, const DemoFlags& flags) {
         const SimulatedMatches m = SimulateMatches(*camera, T_ts, sim);
         RansacOptions o = options;
         o.seed = static_cast<int64_t>(rng() >> 1);
-        StatusOr<RansacResult> r = RunRansac(m.source, m.target, m.weights, o);
+        StatusOr<RansacResult> r = RunRansac(m.source, m.target, m.weights, o, &camera->calibration());
         if (!r.ok()) return ReportFatal("noctua demo", r.status());
         if (!r->ok()) {
           acc.AddFailure(r->num_inliers);

@@ -41,6 +41,15 @@ int Run(const CommonFlags& common, const FigureFlags& f) {
   if (f.split != "train" && f.split != "test") {
     return ReportFatal(kCommand, InvalidArgumentError("--split: train or test"));
   }
+  std::optional<Checkpoint> ck;
+  if (!f.checkpoint.empty()) {
+    StatusOr<Checkpoint> read = ReadCheckpoint(f.checkpoint);
+    if (!read.ok()) return ReportFatal(kCommand, read.status());
+    ck = std::move(*read);
+    StatusOr<NoctuaConfig> trained = ConfigForCheckpoint(*ck, *config);
+    if (!trained.ok()) return ReportFatal(kCommand, trained.status().WithContext(f.checkpoint));
+    *config = std::move(*trained);
+  }
   StatusOr<ModelBundle> bundle =
       CreateModelBundle(*method, *config, at::Device(f.device), /*for_training=*/false, 0);
   if (!bundle.ok()) return ReportFatal(kCommand, bundle.status());
@@ -49,9 +58,7 @@ int Run(const CommonFlags& common, const FigureFlags& f) {
       return ReportFatal(kCommand, s);
     }
   }
-  if (!f.checkpoint.empty()) {
-    StatusOr<Checkpoint> ck = ReadCheckpoint(f.checkpoint);
-    if (!ck.ok()) return ReportFatal(kCommand, ck.status());
+  if (ck) {
     if (Status s = LoadBundle(*ck, &*bundle); !s.ok()) {
       return ReportFatal(kCommand, s.WithContext(f.checkpoint));
     }

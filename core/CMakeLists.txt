@@ -16,6 +16,7 @@ add_library(noctua_geometry
   geometry/camera_options.cc
   geometry/svd_pose.cc
   geometry/ransac.cc
+  geometry/stereo_refine.cc
   geometry/path_errors.cc
   geometry/simulated_matches.cc)
 target_link_libraries(noctua_geometry PUBLIC noctua_util Eigen3::Eigen)

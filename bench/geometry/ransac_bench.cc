@@ -14,6 +14,7 @@ RansacOptions Public() {
   o.adaptive = false;
   o.local_refinement = false;
   o.refit_rounds = 1;
+  o.inlier_metric = "euclidean";
   return o;
 }
 
@@ -35,7 +36,7 @@ void BM_Ransac(benchmark::State& state, bool noctua_defaults) {
   int64_t iterations = 0;
   for (auto _ : state) {
     const SimulatedMatches& m = problems[i++ % problems.size()];
-    StatusOr<RansacResult> r = RunRansac(m.source, m.target, m.weights, opt);
+    StatusOr<RansacResult> r = RunRansac(m.source, m.target, m.weights, opt, &camera.calibration());
     iterations += r->iterations;
     benchmark::DoNotOptimize(r);
   }

@@ -198,7 +198,8 @@ StatusOr<ClassicalLocalization> LocalizeClassical(const ClassicalStereoFrame& so
     result.source_points.push_back(fs.points[static_cast<size_t>(m.query)]);
     result.target_points.push_back(ft.points[static_cast<size_t>(m.train)]);
   }
-  NOCTUA_ASSIGN_OR_RETURN(RansacResult r, RunRansac(P, Q, Eigen::VectorXd::Ones(n), ransac));
+  NOCTUA_ASSIGN_OR_RETURN(RansacResult r, RunRansac(P, Q, Eigen::VectorXd::Ones(n), ransac,
+                                                      &camera.calibration()));
   result.outcome = r.outcome;
   result.num_inliers = r.num_inliers;
   result.inlier_mask = r.inlier_mask;

@@ -1,8 +1,21 @@
 #include "core/geometry/path_errors.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace noctua {
+namespace {
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  const size_t mid = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid), v.end());
+  const double hi = v[mid];
+  if (v.size() % 2 == 1) return hi;
+  return 0.5 * (hi + *std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid)));
+}
+
+}  // namespace
 
 PathError ComputePathError(const VehicleRelativePose& estimate,
                            const VehicleRelativePose& truth) {
@@ -27,6 +40,9 @@ void PathErrorAccumulator::AddLocalized(const PathError& e, int64_t inliers) {
   abs_dx_ += std::abs(e.dx);
   abs_dy_ += std::abs(e.dy);
   abs_dth_ += std::abs(e.dtheta_deg);
+  abs_dx_list_.push_back(std::abs(e.dx));
+  abs_dy_list_.push_back(std::abs(e.dy));
+  abs_dth_list_.push_back(std::abs(e.dtheta_deg));
   inliers_ += static_cast<double>(inliers);
 }
 
@@ -45,6 +61,9 @@ void PathErrorAccumulator::Merge(const PathErrorAccumulator& o) {
   abs_dx_ += o.abs_dx_;
   abs_dy_ += o.abs_dy_;
   abs_dth_ += o.abs_dth_;
+  abs_dx_list_.insert(abs_dx_list_.end(), o.abs_dx_list_.begin(), o.abs_dx_list_.end());
+  abs_dy_list_.insert(abs_dy_list_.end(), o.abs_dy_list_.begin(), o.abs_dy_list_.end());
+  abs_dth_list_.insert(abs_dth_list_.end(), o.abs_dth_list_.begin(), o.abs_dth_list_.end());
   inliers_ += o.inliers_;
 }
 
@@ -61,6 +80,9 @@ PathErrorSummary PathErrorAccumulator::Summary() const {
     s.mean_abs_dx = abs_dx_ / n;
     s.mean_abs_dy = abs_dy_ / n;
     s.mean_abs_dtheta_deg = abs_dth_ / n;
+    s.median_abs_dx = Median(abs_dx_list_);
+    s.median_abs_dy = Median(abs_dy_list_);
+    s.median_abs_dtheta_deg = Median(abs_dth_list_);
   }
   if (s.pairs > 0) {
     s.mean_inliers = inliers_ / static_cast<double>(s.pairs);

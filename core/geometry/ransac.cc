@@ -6,6 +6,7 @@
 
 #include <fmt/format.h>
 
+#include "core/geometry/stereo_refine.h"
 #include "core/geometry/svd_pose.h"
 
 namespace noctua {
@@ -30,15 +31,46 @@ struct Score {
   }
 };
 
+// The squared error of a correspondence under a model, in the metric's units.
+class InlierTest {
+ public:
+  InlierTest(const RansacOptions& o, const StereoCalibration* camera)
+      : reprojection_(o.Metric() == InlierMetric::kReprojection) {
+    const double thr = reprojection_ ? o.inlier_threshold_px : o.inlier_threshold;
+    threshold_sq_ = thr * thr;
+    if (camera != nullptr) {
+      fu_ = camera->fu;
+      fv_ = camera->fv;
+      fub_ = camera->fu * camera->baseline;
+    }
+  }
+  double threshold_sq() const { return threshold_sq_; }
+  // +inf where the transformed point is not in front of the camera.
+  double SquaredError(const Eigen::Vector3d& p, const Eigen::Vector3d& q) const {
+    if (!reprojection_) return (p - q).squaredNorm();
+    if (!(p.z() > 0) || !(q.z() > 0)) return INFINITY;
+    const double du = fu_ * (p.x() / p.z() - q.x() / q.z());
+    const double dv = fv_ * (p.y() / p.z() - q.y() / q.z());
+    const double dd = fub_ * (1.0 / p.z() - 1.0 / q.z());
+    return du * du + dv * dv + dd * dd;
+  }
+
+ private:
+  bool reprojection_;
+  double threshold_sq_ = 0;
+  double fu_ = 0, fv_ = 0, fub_ = 0;
+};
+
 Score Evaluate(const SE3& T, const Eigen::Matrix3Xd& P, const Eigen::Matrix3Xd& Q,
-               const std::vector<int>& candidates, double threshold_sq,
+               const std::vector<int>& candidates, const InlierTest& test,
                std::vector<int>* inliers) {
   Score s;
   if (inliers) inliers->clear();
   const Eigen::Matrix3d& R = T.rotation();
   const Eigen::Vector3d& t = T.translation();
+  const double threshold_sq = test.threshold_sq();
   for (int i : candidates) {
-    const double e = (R * P.col(i) + t - Q.col(i)).squaredNorm();
+    const double e = test.SquaredError(R * P.col(i) + t, Q.col(i));
     if (e < threshold_sq) {
       ++s.inliers;
       s.residual += e;
@@ -58,12 +90,29 @@ int RequiredIterations(double inlier_ratio, int sample_size, double confidence) 
 
 }  // namespace
 
+StatusOr<InlierMetric> ParseInlierMetric(std::string_view s) {
+  if (s == "reprojection") return InlierMetric::kReprojection;
+  if (s == "euclidean") return InlierMetric::kEuclidean;
+  return InvalidArgumentError(
+      fmt::format("ransac.inlier_metric: '{}' is not one of reprojection, euclidean", s));
+}
+
+std::string_view InlierMetricName(InlierMetric m) {
+  return m == InlierMetric::kReprojection ? "reprojection" : "euclidean";
+}
+
+InlierMetric RansacOptions::Metric() const {
+  StatusOr<InlierMetric> m = ParseInlierMetric(inlier_metric);
+  return m.ok() ? *m : InlierMetric::kReprojection;
+}
+
 std::string_view RansacOutcomeName(RansacOutcome outcome) {
   switch (outcome) {
     case RansacOutcome::kSuccess: return "localized";
     case RansacOutcome::kTooFewPoints: return "too few points";
     case RansacOutcome::kDegenerate: return "degenerate samples";
     case RansacOutcome::kTooFewInliers: return "too few inliers";
+    case RansacOutcome::kPoorlyConstrained: return "poorly constrained";
   }
   return "unknown";
 }
@@ -71,8 +120,12 @@ std::string_view RansacOutcomeName(RansacOutcome outcome) {
 Status RansacOptions::Validate() const {
   if (iterations < 1) return InvalidArgumentError("ransac.iterations: must be >= 1");
   if (sample_size < 3) return InvalidArgumentError("ransac.sample_size: must be >= 3");
+  NOCTUA_RETURN_IF_ERROR(ParseInlierMetric(inlier_metric).status());
   if (!std::isfinite(inlier_threshold) || inlier_threshold <= 0) {
     return InvalidArgumentError("ransac.inlier_threshold: must be finite and > 0");
+  }
+  if (!std::isfinite(inlier_threshold_px) || inlier_threshold_px <= 0) {
+    return InvalidArgumentError("ransac.inlier_threshold_px: must be finite and > 0");
   }
   if (!(early_exit_ratio > 0 && early_exit_ratio <= 1.0)) {
     return InvalidArgumentError("ransac.early_exit_ratio: must be in (0, 1]");
@@ -85,13 +138,22 @@ Status RansacOptions::Validate() const {
     return InvalidArgumentError("ransac.max_iterations: must be >= ransac.iterations");
   }
   if (refit_rounds < 1) return InvalidArgumentError("ransac.refit_rounds: must be >= 1");
+  if (!std::isfinite(max_translation_sigma) || max_translation_sigma < 0) {
+    return InvalidArgumentError("ransac.max_translation_sigma: must be finite and >= 0");
+  }
   return Status::Ok();
 }
 
 void RansacOptions::VisitFields(FieldVisitor& v) {
   v.Field("iterations", iterations, "hypotheses drawn (the minimum when adaptive)");
   v.Field("sample_size", sample_size, "correspondences per hypothesis");
-  v.Field("inlier_threshold", inlier_threshold, "3D error below which a match is an inlier (m)");
+  v.Field("inlier_metric", inlier_metric,
+          "how a match fits a pose: reprojection (stereo (u, v, d) error in pixels, "
+          "depth-aware) or euclidean (3D error in metres, the public code's)");
+  v.Field("inlier_threshold_px", inlier_threshold_px,
+          "reprojection: error below which a match is an inlier (pixels)");
+  v.Field("inlier_threshold", inlier_threshold,
+          "euclidean: 3D error below which a match is an inlier (m; public 4.0)");
   v.Field("early_exit_ratio", early_exit_ratio, "stop once this inlier fraction is reached");
   v.Field("min_inliers", min_inliers, "fewer inliers: the pair is reported as not localized");
   v.Field("adaptive", adaptive, "raise the iteration count from the observed inlier ratio");
@@ -99,12 +161,25 @@ void RansacOptions::VisitFields(FieldVisitor& v) {
   v.Field("max_iterations", max_iterations, "adaptive: upper bound on hypotheses");
   v.Field("local_refinement", local_refinement, "refit each new best hypothesis on its inliers");
   v.Field("refit_rounds", refit_rounds, "refits of the final pose on its inliers");
+  v.Field("refine_reprojection", refine_reprojection,
+          "reprojection metric: refine the final pose by Gauss-Newton on the reprojection error");
+  v.Field("max_translation_sigma", max_translation_sigma,
+          "fail a pose whose translation standard deviation exceeds this (m; 0: no check; "
+          "needs the reprojection refinement)");
   v.Field("seed", seed, "random seed (results are reproducible for a seed)");
 }
 
 StatusOr<RansacResult> RunRansac(const Eigen::Matrix3Xd& P, const Eigen::Matrix3Xd& Q,
-                                 const Eigen::VectorXd& w, const RansacOptions& opt) {
+                                 const Eigen::VectorXd& w, const RansacOptions& opt,
+                                 const StereoCalibration* camera) {
   NOCTUA_RETURN_IF_ERROR(opt.Validate());
+  if (opt.Metric() == InlierMetric::kReprojection) {
+    if (camera == nullptr) {
+      return InvalidArgumentError(
+          "ransac: inlier_metric reprojection needs the camera calibration");
+    }
+    NOCTUA_RETURN_IF_ERROR(camera->Validate().WithContext("ransac camera"));
+  }
   const Eigen::Index n = P.cols();
   if (Q.cols() != n || w.size() != n) {
     return InvalidArgumentError(fmt::format("ransac: {} source points, {} target points, {} weights",
@@ -130,7 +205,7 @@ StatusOr<RansacResult> RunRansac(const Eigen::Matrix3Xd& P, const Eigen::Matrix3
     return result;
   }
 
-  const double thr_sq = opt.inlier_threshold * opt.inlier_threshold;
+  const InlierTest test(opt, camera);
   std::mt19937_64 rng(static_cast<uint64_t>(opt.seed));
   std::vector<int> pool = candidates;  // partially shuffled for each sample
   std::vector<int> sample(static_cast<size_t>(opt.sample_size));
@@ -149,7 +224,7 @@ StatusOr<RansacResult> RunRansac(const Eigen::Matrix3Xd& P, const Eigen::Matrix3
     }
     StatusOr<SE3> T = WeightedSvdPoseSubset(P, Q, w, sample);
     if (!T.ok()) continue;  // degenerate sample
-    Score s = Evaluate(*T, P, Q, candidates, thr_sq, &inliers);
+    Score s = Evaluate(*T, P, Q, candidates, test, &inliers);
     if (!have_model || s.Better(best)) {
       have_model = true;
       best = s;
@@ -158,7 +233,7 @@ StatusOr<RansacResult> RunRansac(const Eigen::Matrix3Xd& P, const Eigen::Matrix3
       if (opt.local_refinement && static_cast<int>(inliers.size()) >= opt.sample_size) {
         StatusOr<SE3> refined = WeightedSvdPoseSubset(P, Q, w, inliers);
         if (refined.ok()) {
-          Score rs = Evaluate(*refined, P, Q, candidates, thr_sq, &inliers);
+          Score rs = Evaluate(*refined, P, Q, candidates, test, &inliers);
           if (rs.Better(best)) {
             best = rs;
             best_T = *refined;
@@ -189,7 +264,7 @@ StatusOr<RansacResult> RunRansac(const Eigen::Matrix3Xd& P, const Eigen::Matrix3
   for (int round = 0; round < opt.refit_rounds; ++round) {
     StatusOr<SE3> refit = WeightedSvdPoseSubset(P, Q, w, best_inliers);
     if (!refit.ok()) break;  // inliers degenerate: keep the sample's model
-    Score s = Evaluate(*refit, P, Q, candidates, thr_sq, &inliers);
+    Score s = Evaluate(*refit, P, Q, candidates, test, &inliers);
     const bool stable = inliers == best_inliers;
     if (s.inliers < opt.min_inliers) break;
     best_T = *refit;
@@ -197,9 +272,34 @@ StatusOr<RansacResult> RunRansac(const Eigen::Matrix3Xd& P, const Eigen::Matrix3
     best_inliers = inliers;
     if (stable) break;
   }
+  // Maximum likelihood under pixel noise, re-classifying the inliers until they settle.
+  bool refined = false;
+  if (opt.Metric() == InlierMetric::kReprojection && opt.refine_reprojection) {
+    for (int round = 0; round < opt.refit_rounds; ++round) {
+      StatusOr<StereoRefinement> r =
+          RefinePoseStereo(P, Q, w, best_inliers, *camera, best_T, /*max_iterations=*/10);
+      if (!r.ok()) break;  // degenerate for Gauss-Newton: keep the SVD pose
+      Score s = Evaluate(r->T, P, Q, candidates, test, &inliers);
+      if (s.inliers < opt.min_inliers) break;
+      const bool stable = inliers == best_inliers;
+      refined = true;
+      best_T = r->T;
+      best = s;
+      result.rms_px = r->rms_px;
+      result.translation_sigma = r->translation_sigma;
+      best_inliers = inliers;
+      if (stable) break;
+    }
+  }
   result.num_inliers = best.inliers;
   if (best.inliers < opt.min_inliers) {
     result.outcome = RansacOutcome::kTooFewInliers;
+    return result;
+  }
+  if (opt.max_translation_sigma > 0 && opt.Metric() == InlierMetric::kReprojection &&
+      opt.refine_reprojection &&
+      (!refined || !(result.translation_sigma <= opt.max_translation_sigma))) {
+    result.outcome = RansacOutcome::kPoorlyConstrained;
     return result;
   }
   result.outcome = RansacOutcome::kSuccess;

@@ -39,6 +39,7 @@ class ClassicalFrame final : public PreparedFrame {
   ClassicalFeatures features;
   std::vector<Eigen::Vector3d> points;  // back-projected, per keypoint
   std::vector<uint8_t> has_depth;       // per keypoint
+  StereoCalibration calibration;        // of the frame (RANSAC's reprojection metric)
 
  private:
   FrameRole role_;
@@ -68,6 +69,7 @@ class ClassicalLocalizerImpl final : public Localizer {
                             StereoCamera::Create(frame.calibration, min_depth_, max_depth_));
     auto out = std::make_shared<ClassicalFrame>(role, frame.left.width(), frame.left.height(),
                                                 method_);
+    out->calibration = frame.calibration;
     auto t0 = std::chrono::steady_clock::now();
     NOCTUA_ASSIGN_OR_RETURN(cv::Mat disparity,
                             ComputeClassicalDisparity(AsMat(frame.left), AsMat(frame.right),
@@ -128,7 +130,8 @@ class ClassicalLocalizerImpl final : public Localizer {
     }
     result.timings.matching_ms = MsSince(t0);
     t0 = std::chrono::steady_clock::now();
-    NOCTUA_ASSIGN_OR_RETURN(RansacResult r, RunRansac(P, Q, Eigen::VectorXd::Ones(n), ransac));
+    NOCTUA_ASSIGN_OR_RETURN(RansacResult r, RunRansac(P, Q, Eigen::VectorXd::Ones(n), ransac,
+                                                      &t->calibration));
     result.timings.ransac_ms = MsSince(t0);
     result.outcome = r.outcome;
     result.inliers = r.num_inliers;

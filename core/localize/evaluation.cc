@@ -67,6 +67,9 @@ nlohmann::json SummaryJson(const PathErrorSummary& s) {
           {"mean_abs_dx_m", s.mean_abs_dx},
           {"mean_abs_dy_m", s.mean_abs_dy},
           {"mean_abs_dtheta_deg", s.mean_abs_dtheta_deg},
+          {"median_abs_dx_m", s.median_abs_dx},
+          {"median_abs_dy_m", s.median_abs_dy},
+          {"median_abs_dtheta_deg", s.median_abs_dtheta_deg},
           {"mean_inliers", s.mean_inliers},
           {"success_rate", s.success_rate}};
 }
@@ -155,13 +158,21 @@ StatusOr<MethodEvaluation> Evaluate(const Localizer& localizer, const UtiasDatas
 }
 
 std::string FormatEvaluationTable(const std::vector<MethodEvaluation>& evals, bool by_darkness) {
-  std::string out = fmt::format("{:<24} {:<11} {:>6} {:>9} {:>9} {:>10} {:>8} {:>8} {:>7}\n",
-                                "method", "darkness", "pairs", "dx (m)", "dy (m)", "dth (deg)",
-                                "inliers", "success", "failed");
-  auto row = [&out](const std::string& m, std::string_view d, const PathErrorSummary& s) {
-    out += fmt::format("{:<24} {:<11} {:>6} {:>9.4f} {:>9.4f} {:>10.3f} {:>8.1f} {:>7.1f}% {:>7}\n",
-                       m, d, s.pairs, s.rms_dx, s.rms_dy, s.rms_dtheta_deg, s.mean_inliers,
-                       100.0 * s.success_rate, s.failed);
+  // Errors are RMS and median |.| over the localized pairs; "-" where none was localized.
+  std::string out = fmt::format(
+      "{:<24} {:<11} {:>6} {:>9} {:>8} {:>9} {:>8} {:>10} {:>9} {:>8} {:>8} {:>7}\n", "method",
+      "darkness", "pairs", "dx (m)", "med", "dy (m)", "med", "dth (deg)", "med", "inliers",
+      "success", "failed");
+  auto error = [](const PathErrorSummary& s, double v, int width, int precision) {
+    if (!s.has_errors()) return fmt::format("{:>{}}", "-", width);
+    return fmt::format("{:>{}.{}f}", v, width, precision);
+  };
+  auto row = [&](const std::string& m, std::string_view d, const PathErrorSummary& s) {
+    out += fmt::format("{:<24} {:<11} {:>6} {} {} {} {} {} {} {:>8.1f} {:>7.1f}% {:>7}\n", m, d,
+                       s.pairs, error(s, s.rms_dx, 9, 4), error(s, s.median_abs_dx, 8, 4),
+                       error(s, s.rms_dy, 9, 4), error(s, s.median_abs_dy, 8, 4),
+                       error(s, s.rms_dtheta_deg, 10, 3), error(s, s.median_abs_dtheta_deg, 9, 3),
+                       s.mean_inliers, 100.0 * s.success_rate, s.failed);
   };
   for (const MethodEvaluation& e : evals) {
     row(e.method, "all", e.overall);

@@ -308,13 +308,17 @@ StatusOr<std::unique_ptr<Localizer>> CreateLearnedLocalizer(const LocalizerSpec&
   } catch (const std::exception&) {
     return InvalidArgumentError(fmt::format("--device {}: not a device", spec.device));
   }
-  NOCTUA_ASSIGN_OR_RETURN(ModelBundle bundle,
-                          CreateModelBundle(method, config, device, /*for_training=*/false, 0));
+  StatusOr<NoctuaConfig> trained = ConfigForCheckpoint(ck, config);
+  if (!trained.ok()) return trained.status().WithContext(spec.checkpoint);
+  const NoctuaConfig& model_config = *trained;
+  NOCTUA_ASSIGN_OR_RETURN(
+      ModelBundle bundle,
+      CreateModelBundle(method, model_config, device, /*for_training=*/false, 0));
   NOCTUA_RETURN_IF_ERROR(LoadBundle(ck, &bundle).WithContext(spec.checkpoint));
   const std::string version =
       fmt::format("{}@{}", MethodName(method), Sha256Hex(bytes).substr(0, 12));
   return std::unique_ptr<Localizer>(
-      std::make_unique<LearnedLocalizerImpl>(std::move(bundle), config, version));
+      std::make_unique<LearnedLocalizerImpl>(std::move(bundle), model_config, version));
 }
 
 }  // namespace noctua

@@ -7,11 +7,15 @@
 //            "encoder.features.<torchvision index>"
 //   decoder  Up(e5 + e4 -> 512, 3 convs), Up(+ e3 -> 256, 3), Up(+ e2 -> 128, 2),
 //            Up(+ e1 -> 64, 2), 1x1 conv 64 -> 1. Up = bilinear x2 (align_corners false) to
-//            the skip's size, concatenate [skip, upsampled], then (conv3x3, BN, ReLU) x n.
+//            the skip's size, concatenate [skip, upsampled], then (conv3x3, norm, ReLU) x n
+//            with norm an affine instance norm ("in<i>", default) or batch norm ("bn<i>",
+//            the paper's; DecoderNorm in model_options.h says why)
 //   scores   sigmoid of the score decoder (default) or a softmax over the whole image divided
 //            by its maximum (ScoreActivation::kImageSoftmax); both in [0, 1]
 //   descriptors  e1..e4 resized bilinearly (align_corners false) to H x W and concatenated:
-//            64 + 128 + 256 + 512 = 960 channels; e5 feeds only the decoders
+//            64 + 128 + 256 + 512 = 960 channels; e5 feeds only the decoders. With
+//            DescriptorNorm::kImage (default) each channel is then standardised over the
+//            image's pixels (model_options.h says why)
 //   keypoints    one per 16 x 16 cell, spatial softmax of the detector logits in the cell
 //            (CellSoftmaxKeypoints); descriptors and scores sampled there bilinearly, each
 //            descriptor normalised over its 960 channels (NormaliseDescriptors)
@@ -27,6 +31,7 @@
 #include <torch/nn/module.h>
 #include <torch/nn/modules/batchnorm.h>
 #include <torch/nn/modules/conv.h>
+#include <torch/nn/modules/instancenorm.h>
 #include <torch/nn/pimpl.h>
 
 #include "core/models/model_options.h"
@@ -46,22 +51,23 @@ struct FeatNetOutput {
   at::Tensor keypoint_scores;        // (B, N) in [0, 1]
 };
 
-// Bilinear x2 upsampling to the skip's size, concatenation, then n x (conv3x3, BN, ReLU).
+// Bilinear x2 upsampling to the skip's size, concatenation, then n x (conv3x3, norm, ReLU).
 class UpBlockImpl : public torch::nn::Module {
  public:
-  UpBlockImpl(int64_t in_channels, int64_t out_channels, int num_convs);
+  UpBlockImpl(int64_t in_channels, int64_t out_channels, int num_convs, DecoderNorm norm);
   at::Tensor forward(const at::Tensor& below, const at::Tensor& skip);
 
  private:
   std::vector<torch::nn::Conv2d> convs_;
-  std::vector<torch::nn::BatchNorm2d> norms_;
+  std::vector<torch::nn::BatchNorm2d> batch_norms_;        // DecoderNorm::kBatch
+  std::vector<torch::nn::InstanceNorm2d> instance_norms_;  // DecoderNorm::kInstance
 };
 TORCH_MODULE(UpBlock);
 
 // The four Up blocks and the 1 x 1 output convolution.
 class FeatNetDecoderImpl : public torch::nn::Module {
  public:
-  FeatNetDecoderImpl();
+  explicit FeatNetDecoderImpl(DecoderNorm norm);
   // Returns (B, 1, H, W) logits.
   at::Tensor forward(const Vgg16Taps& e);
 
@@ -73,13 +79,13 @@ TORCH_MODULE(FeatNetDecoder);
 
 class FeatNetImpl : public torch::nn::Module {
  public:
-  explicit FeatNetImpl(ScoreActivation score = ScoreActivation::kSigmoid);
+  explicit FeatNetImpl(const FeatNetOptions& options = {});
 
   // x: (B, 3, H, W) in [0, 1], H and W multiples of 16 (CheckImageBatch(x, "image", 3, 16)).
   FeatNetOutput forward(const at::Tensor& x);
 
   Vgg16FeaturesImpl& encoder() { return *encoder_; }
-  ScoreActivation score_activation() const { return score_; }
+  const FeatNetOptions& options() const { return options_; }
 
   // Activation recomputation while training (core/models/recompute.h, models.recompute):
   // the decoders' activations, and the encoder's within its blocks, are recomputed in
@@ -89,19 +95,21 @@ class FeatNetImpl : public torch::nn::Module {
  private:
   at::Tensor RunDecoder(FeatNetDecoder decoder, const Vgg16Taps& e);
 
-  ScoreActivation score_;
+  FeatNetOptions options_;
   bool recompute_decoders_ = false;
   Vgg16Features encoder_{nullptr};
   FeatNetDecoder detector_{nullptr}, score_decoder_{nullptr};
 };
 TORCH_MODULE(FeatNet);
 
-// (B, 960, H, W) dense descriptors from the encoder taps e1..e4 (bilinear resize, concat).
-at::Tensor DenseDescriptors(const Vgg16Taps& e, int64_t height, int64_t width);
+// (B, 960, H, W) dense descriptors from the encoder taps e1..e4 (bilinear resize, concat,
+// then the per-image channel standardisation of kImage).
+at::Tensor DenseDescriptors(const Vgg16Taps& e, int64_t height, int64_t width,
+                            DescriptorNorm norm);
 
 // A FeatNet whose encoder holds the given VGG16 weights (ImageNet from the file), or
 // InitVgg16Standard(seed) for the fallback. Decoders keep torch's default initialisation.
-StatusOr<FeatNet> MakeFeatNet(const ResolvedVgg16Weights& weights, ScoreActivation score,
+StatusOr<FeatNet> MakeFeatNet(const ResolvedVgg16Weights& weights, const FeatNetOptions& options,
                               uint64_t seed);
 
 }  // namespace noctua

@@ -28,10 +28,19 @@ constexpr std::pair<std::string_view, TransNetOutput> kTransNetOutputs[] = {
     {"sigmoid", TransNetOutput::kSigmoid}, {"clamp", TransNetOutput::kClamp}};
 constexpr std::pair<std::string_view, ScoreActivation> kScores[] = {
     {"sigmoid", ScoreActivation::kSigmoid}, {"image-softmax", ScoreActivation::kImageSoftmax}};
+constexpr std::pair<std::string_view, DescriptorNorm> kDescriptorNorms[] = {
+    {"image", DescriptorNorm::kImage}, {"none", DescriptorNorm::kNone}};
+constexpr std::pair<std::string_view, DecoderNorm> kDecoderNorms[] = {
+    {"instance", DecoderNorm::kInstance}, {"batch", DecoderNorm::kBatch}};
 constexpr std::pair<std::string_view, LossReduction> kReductions[] = {
     {"mean", LossReduction::kMean}, {"sum", LossReduction::kSum}};
+constexpr std::pair<std::string_view, KeypointLoss> kKeypointLosses[] = {
+    {"reprojection", KeypointLoss::kReprojection}, {"3d", KeypointLoss::k3d}};
+constexpr std::pair<std::string_view, KeypointSupervision> kSupervisions[] = {
+    {"visible", KeypointSupervision::kVisible}, {"inliers", KeypointSupervision::kInliers}};
 constexpr std::pair<std::string_view, OutlierCheck> kOutlierChecks[] = {
-    {"planar", OutlierCheck::kPlanar}, {"3d", OutlierCheck::k3d}, {"2d", OutlierCheck::k2d}};
+    {"stereo", OutlierCheck::kStereo}, {"planar", OutlierCheck::kPlanar},
+    {"3d", OutlierCheck::k3d},         {"2d", OutlierCheck::k2d}};
 
 }  // namespace
 
@@ -41,15 +50,33 @@ StatusOr<TransNetOutput> ParseTransNetOutput(std::string_view s) {
 StatusOr<ScoreActivation> ParseScoreActivation(std::string_view s) {
   return ParseEnum("score activation", s, kScores);
 }
+StatusOr<DescriptorNorm> ParseDescriptorNorm(std::string_view s) {
+  return ParseEnum("descriptor norm", s, kDescriptorNorms);
+}
+StatusOr<DecoderNorm> ParseDecoderNorm(std::string_view s) {
+  return ParseEnum("decoder norm", s, kDecoderNorms);
+}
 StatusOr<LossReduction> ParseLossReduction(std::string_view s) {
   return ParseEnum("loss reduction", s, kReductions);
+}
+StatusOr<KeypointLoss> ParseKeypointLoss(std::string_view s) {
+  return ParseEnum("keypoint loss", s, kKeypointLosses);
+}
+StatusOr<KeypointSupervision> ParseKeypointSupervision(std::string_view s) {
+  return ParseEnum("keypoint supervision", s, kSupervisions);
 }
 StatusOr<OutlierCheck> ParseOutlierCheck(std::string_view s) {
   return ParseEnum("outlier check", s, kOutlierChecks);
 }
 std::string_view TransNetOutputName(TransNetOutput v) { return EnumName(v, kTransNetOutputs); }
 std::string_view ScoreActivationName(ScoreActivation v) { return EnumName(v, kScores); }
+std::string_view DescriptorNormName(DescriptorNorm v) { return EnumName(v, kDescriptorNorms); }
+std::string_view DecoderNormName(DecoderNorm v) { return EnumName(v, kDecoderNorms); }
 std::string_view LossReductionName(LossReduction v) { return EnumName(v, kReductions); }
+std::string_view KeypointLossName(KeypointLoss v) { return EnumName(v, kKeypointLosses); }
+std::string_view KeypointSupervisionName(KeypointSupervision v) {
+  return EnumName(v, kSupervisions);
+}
 std::string_view OutlierCheckName(OutlierCheck v) { return EnumName(v, kOutlierChecks); }
 
 void Vgg16Options::VisitFields(FieldVisitor& v) {
@@ -64,7 +91,16 @@ Status ModelOptions::Validate() const {
   NOCTUA_RETURN_IF_ERROR(
       ParseScoreActivation(featnet_score).status().WithContext("models.featnet_score"));
   NOCTUA_RETURN_IF_ERROR(
+      ParseDescriptorNorm(descriptor_norm).status().WithContext("models.descriptor_norm"));
+  NOCTUA_RETURN_IF_ERROR(
+      ParseDecoderNorm(decoder_norm).status().WithContext("models.decoder_norm"));
+  NOCTUA_RETURN_IF_ERROR(
       ParseLossReduction(loss_reduction).status().WithContext("models.loss_reduction"));
+  NOCTUA_RETURN_IF_ERROR(
+      ParseKeypointLoss(keypoint_loss).status().WithContext("models.keypoint_loss"));
+  NOCTUA_RETURN_IF_ERROR(ParseKeypointSupervision(keypoint_supervision)
+                             .status()
+                             .WithContext("models.keypoint_supervision"));
   NOCTUA_RETURN_IF_ERROR(
       ParseOutlierCheck(outlier_check).status().WithContext("models.outlier_check"));
   if (style_power != 1 && style_power != 2) {
@@ -85,12 +121,25 @@ void ModelOptions::VisitFields(FieldVisitor& v) {
   v.Field("transnet_output", transnet_output,
           "TransNet's last layer into [0, 1]: sigmoid (squash) or clamp");
   v.Field("featnet_score", featnet_score, "FeatNet scores: sigmoid or image-softmax");
+  v.Field("descriptor_norm", descriptor_norm,
+          "dense descriptors before matching: image (each channel standardised over the image, "
+          "then each descriptor) or none (each descriptor only, the public code)");
+  v.Field("decoder_norm", decoder_norm,
+          "FeatNet decoder normalisation: instance (per image, the same in training and at "
+          "inference) or batch (the paper's)");
   v.Field("style_power", style_power,
           "style loss: power of the Frobenius norm per layer (1: paper, 2: Johnson et al.)");
+  v.Field("keypoint_loss", keypoint_loss,
+          "keypoint loss error: reprojection (pixels in the target image) or 3d (metres, the "
+          "paper's)");
+  v.Field("keypoint_supervision", keypoint_supervision,
+          "matches the keypoint loss supervises: visible (every match whose true "
+          "correspondence is in view and unoccluded, Huber) or inliers (the paper's)");
   v.Field("loss_reduction", loss_reduction,
           "keypoint and pose losses: mean (public code) or sum (paper's equations)");
   v.Field("outlier_check", outlier_check,
-          "ground-truth outlier rejection: planar (vehicle x-y, m), 3d (m) or 2d (px)");
+          "ground-truth outlier rejection: stereo ((u, v, d) reprojection, px; depth-aware), "
+          "planar (vehicle x-y, m; public with 3 m), 3d (m) or 2d (px)");
   v.Field("matcher_chunk_pixels", matcher_chunk_pixels,
           "target pixels per chunk of the dense soft matcher (0: one full matrix)");
   v.Field("recompute", recompute,
@@ -105,11 +154,26 @@ TransNetOutput ModelOptions::TransNetOutputMode() const {
 ScoreActivation ModelOptions::FeatNetScore() const {
   return ParseScoreActivation(featnet_score).value_or(ScoreActivation::kSigmoid);
 }
+DescriptorNorm ModelOptions::Descriptors() const {
+  return ParseDescriptorNorm(descriptor_norm).value_or(DescriptorNorm::kImage);
+}
+KeypointLoss ModelOptions::KeypointError() const {
+  return ParseKeypointLoss(keypoint_loss).value_or(KeypointLoss::kReprojection);
+}
+KeypointSupervision ModelOptions::KeypointMatches() const {
+  return ParseKeypointSupervision(keypoint_supervision).value_or(KeypointSupervision::kVisible);
+}
+DecoderNorm ModelOptions::DecoderNormalisation() const {
+  return ParseDecoderNorm(decoder_norm).value_or(DecoderNorm::kInstance);
+}
+FeatNetOptions ModelOptions::FeatNet() const {
+  return {FeatNetScore(), Descriptors(), DecoderNormalisation()};
+}
 LossReduction ModelOptions::Reduction() const {
   return ParseLossReduction(loss_reduction).value_or(LossReduction::kMean);
 }
 OutlierCheck ModelOptions::Outliers() const {
-  return ParseOutlierCheck(outlier_check).value_or(OutlierCheck::kPlanar);
+  return ParseOutlierCheck(outlier_check).value_or(OutlierCheck::kStereo);
 }
 
 Status InferenceOptions::Validate() const {

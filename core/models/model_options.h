@@ -29,14 +29,67 @@ enum class ScoreActivation {
   kImageSoftmax,  // softmax over all H W pixels divided by its maximum (the paper's wording)
 };
 
+// How FeatNet's dense descriptor map is normalised before matching (docs/models.md). Each
+// descriptor is then normalised over its 960 channels either way, so that a dot product / 960
+// is the ZNCC.
+enum class DescriptorNorm {
+  // Each channel standardised over the image's pixels first (zero mean, unit RMS; an instance
+  // norm without affine). Default: without it, the channels' common offsets make every pixel
+  // alike (a random-initialised encoder: ZNCC 0.98 - 0.99 everywhere, so the tau = 100 softmax
+  // is nearly uniform and the soft arg-max lands near the image centre).
+  kImage,
+  kNone,  // per descriptor only (public code)
+};
+
+// The normalisation inside FeatNet's decoder blocks (conv, norm, ReLU).
+enum class DecoderNorm {
+  // Instance norm with affine parameters (default): every image is normalised by its own
+  // statistics in training and at inference alike. Batch norm normalises a training batch by
+  // its statistics and an image at inference by running averages: with the small batches
+  // and short runs these machines afford, keypoints and scores at inference then differ from
+  // the ones training shaped (measured, docs/training.md).
+  kInstance,
+  kBatch,  // batch norm (the paper and the public code)
+};
+
+// The choices that define what a FeatNet computes (a checkpoint's networks need the same).
+struct FeatNetOptions {
+  ScoreActivation score = ScoreActivation::kSigmoid;
+  DescriptorNorm descriptors = DescriptorNorm::kImage;
+  DecoderNorm decoder_norm = DecoderNorm::kInstance;
+};
+
 // How the keypoint and pose losses reduce over points and matrix entries.
 enum class LossReduction {
   kMean,  // public code: mean squared error over the entries (default)
   kSum,   // the paper's equations: sums of squared norms
 };
 
+// Where the keypoint loss measures a match's error (method.md section 6).
+enum class KeypointLoss {
+  // Pixels: |proj(T_ts p_s) - (u_t, v_t)|^2 in the target image (default). The soft match
+  // (u_t, v_t) is what the matcher controls; the error in metres is dominated by stereo
+  // depth noise, which grows as z^2 / (fu b) and which no network output can reduce.
+  kReprojection,
+  k3d,  // |T_ts p_s - p_t|^2 in metres (the paper's equation)
+};
+
+// Which matches the keypoint loss supervises.
+enum class KeypointSupervision {
+  // Every match whose true correspondence can be checked (default): the source keypoint has
+  // depth, and T_ts p_s lands in front of the target camera, inside its image, where the
+  // target's own disparity agrees with it (not occluded). The error is robust (Huber at
+  // train.outlier_tolerance pixels), so that a wrong match is pulled toward the truth with a
+  // bounded force. Restricting the loss to the inliers instead only polishes matches that are
+  // already right: from a random initialisation about a quarter are, and training then makes
+  // the others no better (measured, docs/training.md).
+  kVisible,
+  kInliers,  // the ground-truth inliers only (the paper's keypoint loss)
+};
+
 // Ground-truth outlier rejection for training (method.md section 5).
 enum class OutlierCheck {
+  kStereo,  // stereo reprojection error (u, v, d) in pixels: depth-aware (default)
   kPlanar,  // x-y error in the vehicle frame (public default, tolerance 3.0 m)
   k3d,      // 3D Euclidean error in the target camera frame (public 4.0 m)
   k2d,      // reprojection error in the target image (public 50 px)
@@ -44,11 +97,19 @@ enum class OutlierCheck {
 
 StatusOr<TransNetOutput> ParseTransNetOutput(std::string_view s);
 StatusOr<ScoreActivation> ParseScoreActivation(std::string_view s);
+StatusOr<DescriptorNorm> ParseDescriptorNorm(std::string_view s);
+StatusOr<DecoderNorm> ParseDecoderNorm(std::string_view s);
 StatusOr<LossReduction> ParseLossReduction(std::string_view s);
+StatusOr<KeypointLoss> ParseKeypointLoss(std::string_view s);
+StatusOr<KeypointSupervision> ParseKeypointSupervision(std::string_view s);
 StatusOr<OutlierCheck> ParseOutlierCheck(std::string_view s);
 std::string_view TransNetOutputName(TransNetOutput v);
 std::string_view ScoreActivationName(ScoreActivation v);
+std::string_view DescriptorNormName(DescriptorNorm v);
+std::string_view DecoderNormName(DecoderNorm v);
 std::string_view LossReductionName(LossReduction v);
+std::string_view KeypointLossName(KeypointLoss v);
+std::string_view KeypointSupervisionName(KeypointSupervision v);
 std::string_view OutlierCheckName(OutlierCheck v);
 
 struct Vgg16Options {
@@ -62,11 +123,16 @@ struct Vgg16Options {
 struct ModelOptions {
   std::string transnet_output = "sigmoid";  // TransNetOutput
   std::string featnet_score = "sigmoid";    // ScoreActivation
+  std::string descriptor_norm = "image";    // DescriptorNorm
+  std::string decoder_norm = "instance";    // DecoderNorm
   // Style loss: sum over layers of ||(G_hat - G_s) / (H W C)||_F ^ style_power. 1 is the
   // paper's eq. style_loss as written; 2 is Johnson et al.'s squared Frobenius norm.
   int style_power = 1;
   std::string loss_reduction = "mean";  // LossReduction
-  std::string outlier_check = "planar";  // OutlierCheck; the tolerance is train.outlier_tolerance
+  std::string keypoint_loss = "reprojection";  // KeypointLoss
+  std::string keypoint_supervision = "visible";  // KeypointSupervision
+  // OutlierCheck; the tolerance is train.outlier_tolerance, in the check's unit.
+  std::string outlier_check = "stereo";
   // Target pixels per chunk of the dense soft matcher (bounds its memory, forward and
   // backward, to about 3 * B * N * chunk floats); 0 materialises the whole N x H W matrix.
   int64_t matcher_chunk_pixels = 8192;
@@ -83,7 +149,12 @@ struct ModelOptions {
   // The enums, parsed (call after Validate() succeeded; invalid strings give the default).
   TransNetOutput TransNetOutputMode() const;
   ScoreActivation FeatNetScore() const;
+  DescriptorNorm Descriptors() const;
+  DecoderNorm DecoderNormalisation() const;
+  FeatNetOptions FeatNet() const;  // the three above
   LossReduction Reduction() const;
+  KeypointLoss KeypointError() const;
+  KeypointSupervision KeypointMatches() const;
   OutlierCheck Outliers() const;
   bool RecomputeDecoders() const { return recompute == "decoders" || recompute == "all"; }
   bool RecomputeBlocks() const { return recompute == "all"; }

@@ -23,6 +23,8 @@ StatusOr<PairMatches> MatchPair(const FeatNetOutput& source, const FeatNetOutput
       out.target, BackProjectKeypoints(out.matches.target_points, target_disparity, camera));
   return CatchTorchErrors("match pair", [&]() -> StatusOr<PairMatches> {
     out.valid = out.source.valid & out.target.valid;
+    out.target_disparity = target_disparity.dim() == 3 ? target_disparity.unsqueeze(1)
+                                                       : target_disparity;
     out.weights = at::where(out.valid, out.matches.weights, at::zeros_like(out.matches.weights));
     return out;
   });
@@ -35,12 +37,29 @@ StatusOr<FeatureLosses> ComputeFeatureLosses(const PairMatches& m, const at::Ten
   NOCTUA_ASSIGN_OR_RETURN(out.inliers,
                           FindGroundTruthInliers(m.source.points, m.target.points, m.valid, T_ts,
                                                  T_sv, calibration, options.inliers));
+  const bool visible = options.supervision == KeypointSupervision::kVisible;
+  if (visible) {
+    NOCTUA_ASSIGN_OR_RETURN(
+        at::Tensor v, FindVisibleMatches(m.source.points, m.source.valid, T_ts,
+                                         m.target_disparity, calibration,
+                                         options.visibility_tolerance));
+    // The target end must have depth too: its 3D point enters the loss.
+    out.supervised = v & m.valid.to(at::kBool);
+  } else {
+    out.supervised = out.inliers.inliers;
+  }
   return CatchTorchErrors("feature losses", [&]() -> StatusOr<FeatureLosses> {
-    out.num_usable = out.inliers.usable.sum().item<int64_t>();
+    const at::Tensor kp_usable = visible
+        ? out.supervised.sum(1) >= options.inliers.min_inliers
+        : out.inliers.usable;
+    out.num_usable = (kp_usable | out.inliers.usable).sum().item<int64_t>();
+    const double huber =
+        visible && options.keypoint == KeypointLoss::kReprojection ? options.inliers.tolerance : 0;
     NOCTUA_ASSIGN_OR_RETURN(at::Tensor kp,
                             KeypointLossPerPair(m.source.points, m.target.points, T_ts,
-                                                out.inliers.inliers, options.reduction));
-    out.keypoint = MeanOverUsable(kp, out.inliers.usable);
+                                                out.supervised, options.reduction,
+                                                options.keypoint, calibration, huber));
+    out.keypoint = MeanOverUsable(kp, kp_usable);
     at::Tensor w = at::where(out.inliers.inliers, m.weights, at::zeros_like(m.weights));
     if (options.pose) {
       NOCTUA_ASSIGN_OR_RETURN(out.estimate, EstimatePoseUsable(m.source.points, m.target.points,
@@ -60,6 +79,7 @@ StatusOr<FeatureLosses> ComputeFeatureLosses(const PairMatches& m, const at::Ten
 }
 
 StatusOr<std::vector<RansacResult>> RansacPoses(const PairMatches& m,
+                                                const StereoCalibration& calibration,
                                                 const RansacOptions& options) {
   NOCTUA_RETURN_IF_ERROR(CheckShape(m.source.points, "source points", {-1, -1, 3}));
   at::Tensor ps, pt, w;
@@ -85,7 +105,7 @@ StatusOr<std::vector<RansacResult>> RansacPoses(const PairMatches& m,
       }
       W(j) = c[i][j];
     }
-    NOCTUA_ASSIGN_OR_RETURN(RansacResult r, RunRansac(P, Q, W, options));
+    NOCTUA_ASSIGN_OR_RETURN(RansacResult r, RunRansac(P, Q, W, options, &calibration));
     results.push_back(std::move(r));
   }
   return results;

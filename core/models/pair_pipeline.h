@@ -34,6 +34,7 @@ struct PairMatches {
   StereoPoints target;          // 3D points at the matched target pixels
   at::Tensor valid;             // (B, N) both ends valid
   at::Tensor weights;           // (B, N) matches.weights, 0 where not valid
+  at::Tensor target_disparity;  // (B, 1, H, W) the target's, as given (visibility checks)
 };
 
 // source, target: FeatNet outputs of the source (day) and target (night or transformed) left
@@ -46,17 +47,21 @@ StatusOr<PairMatches> MatchPair(const FeatNetOutput& source, const FeatNetOutput
 
 struct FeatureLossOptions {
   GroundTruthInlierOptions inliers;
+  KeypointSupervision supervision = KeypointSupervision::kVisible;
+  double visibility_tolerance = 1.0;  // pixels of disparity (kVisible)
   LossReduction reduction = LossReduction::kMean;
+  KeypointLoss keypoint = KeypointLoss::kReprojection;
   double rotation_weight = 10.0;  // lambda of the pose loss (train.weights.rotation)
   bool pose = true;               // false: keypoint loss only (the public warm-up epochs)
 };
 
 struct FeatureLosses {
-  at::Tensor keypoint;     // scalar: mean over usable pairs (0 when none is usable)
-  at::Tensor pose;         // scalar, likewise; 0 when options.pose is false
-  GroundTruthInliers inliers;
+  at::Tensor keypoint;     // scalar: mean over the pairs with supervised matches (or 0)
+  at::Tensor pose;         // scalar: mean over the pose-usable pairs; 0 when options.pose is off
+  GroundTruthInliers inliers;  // the pose's (inliers.usable: enough for a pose)
+  at::Tensor supervised;   // (B, N) the matches the keypoint loss counts
   BatchedPose estimate;    // (B); the identity where not usable or options.pose is false
-  int64_t num_usable = 0;  // pairs that count; 0: skip the step
+  int64_t num_usable = 0;  // pairs with a keypoint or pose term; 0: skip the step
 };
 
 // T_ts (B, 4, 4): ground-truth target-from-source transforms; T_sv the camera mounting.
@@ -65,8 +70,10 @@ StatusOr<FeatureLosses> ComputeFeatureLosses(const PairMatches& matches, const a
                                              const FeatureLossOptions& options);
 
 // RANSAC (core/geometry/ransac.h) per pair on the matched 3D points with the match weights,
-// in double precision on the CPU. Result i: T ~ T_ts of pair i, with its inlier mask.
+// in double precision on the CPU; `calibration` is the one the points were back-projected
+// with. Result i: T ~ T_ts of pair i, with its inlier mask.
 StatusOr<std::vector<RansacResult>> RansacPoses(const PairMatches& matches,
+                                                const StereoCalibration& calibration,
                                                 const RansacOptions& options);
 
 }  // namespace noctua

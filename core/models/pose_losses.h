@@ -3,6 +3,10 @@
 //
 // Ground-truth inliers: the source points are moved into the target frame by the true T_ts,
 // p_gt = T_ts p_s, and a match is an inlier when both its points are valid and
+//   kStereo: the stereo projections (u, v, d) of p_gt and p_t are closer than the tolerance
+//            in pixels (d = fu b / z). Depth-aware, like RANSAC's reprojection metric: a
+//            metric tolerance larger than the motion between the frames passes matches
+//            that point at "no motion", and one smaller rejects every far point;
 //   kPlanar: the x-y (vehicle frame) part of R_sv^T (p_gt - p_t) is shorter than the tolerance
 //            (public code: 3.0 m); the public code planarises T_ts first, here the full true
 //            pose is used and only the error is projected onto the ground plane;
@@ -11,9 +15,18 @@
 //            tolerance in pixels (public 50 px).
 // A pair with fewer than min_inliers inliers is not usable: no pose, no loss.
 //
+// Visible matches (the keypoint loss's default set, FindVisibleMatches): the source point is
+// valid, p_gt is in front of the target camera and projects inside the target image, and the
+// target's disparity at that pixel (nearest) is within a tolerance of fu b / z_gt: the true
+// correspondence is in view and not hidden behind something nearer.
+//
 // Losses, per pair (LossReduction):
-//   keypoint  kSum:  sum_i ||T_ts p_s^i - p_t^i||^2 over inliers (paper)
-//             kMean: the same divided by 3 x (number of inliers) (public code's MSE)
+//   keypoint  k3d, kSum:  sum_i ||T_ts p_s^i - p_t^i||^2 over inliers (paper), metres
+//             k3d, kMean: the same divided by 3 x (number of inliers) (public code's MSE)
+//             kReprojection: the same with proj(T_ts p_s) - proj(p_t) in target pixels (u, v),
+//             divided by 2 x (number of inliers) for kMean; proj(p_t) is the soft match itself.
+//             With huber_px > 0, each match's squared distance e^2 becomes
+//             2 huber_px e - huber_px^2 beyond huber_px (a bounded pull on far-off matches)
 //   pose      kSum:  ||r - r_hat||^2 + lambda ||C C_hat^T - 1||_F^2 (paper)
 //             kMean: mean over the 3 translation entries + lambda mean over the 9 rotation
 //                    entries (public code; ||C C_hat^T - 1||_F = ||C_hat^T C - 1||_F)
@@ -32,8 +45,8 @@
 namespace noctua {
 
 struct GroundTruthInlierOptions {
-  OutlierCheck check = OutlierCheck::kPlanar;
-  double tolerance = 3.0;  // metres (kPlanar, k3d) or pixels (k2d)
+  OutlierCheck check = OutlierCheck::kStereo;
+  double tolerance = 3.0;  // pixels (kStereo, k2d) or metres (kPlanar, k3d)
   int min_inliers = 6;
 };
 
@@ -46,13 +59,19 @@ struct GroundTruthInliers {
 
 // src_points, tgt_points (B, N, 3) matched points in their own camera frames; valid (B, N)
 // bool (both points valid); T_ts (B, 4, 4) ground truth; T_sv the camera mounting;
-// calibration of the target image (used by k2d only).
+// calibration of the target image (used by kStereo and k2d).
 StatusOr<GroundTruthInliers> FindGroundTruthInliers(const at::Tensor& src_points,
                                                     const at::Tensor& tgt_points,
                                                     const at::Tensor& valid,
                                                     const at::Tensor& T_ts, const SE3& T_sv,
                                                     const StereoCalibration& calibration,
                                                     const GroundTruthInlierOptions& options);
+
+// (B, N) bool, see above. target_disparity (B, H, W) or (B, 1, H, W): the target image's.
+StatusOr<at::Tensor> FindVisibleMatches(const at::Tensor& src_points,
+                                        const at::Tensor& source_valid, const at::Tensor& T_ts,
+                                        const at::Tensor& target_disparity,
+                                        const StereoCalibration& calibration, double tolerance_px);
 
 // Weighted SVD pose (core/geometry/svd_pose_torch.h) of the usable pairs only, so that
 // degenerate pairs (all weights zero) never enter the SVD and its backward; the others get
@@ -62,9 +81,13 @@ StatusOr<BatchedPose> EstimatePoseUsable(const at::Tensor& src_points,
                                          const at::Tensor& usable);
 
 // (B,) keypoint loss per pair over `inliers` (B, N); 0 for a pair without inliers.
+// `calibration`: the target camera (kReprojection only).
 StatusOr<at::Tensor> KeypointLossPerPair(const at::Tensor& src_points,
                                          const at::Tensor& tgt_points, const at::Tensor& T_ts,
-                                         const at::Tensor& inliers, LossReduction reduction);
+                                         const at::Tensor& inliers, LossReduction reduction,
+                                         KeypointLoss error = KeypointLoss::k3d,
+                                         const StereoCalibration& calibration = {},
+                                         double huber_px = 0);
 
 // (B,) pose loss per pair of the estimate against T_ts (B, 4, 4); rotation_weight = lambda.
 StatusOr<at::Tensor> PoseLossPerPair(const BatchedPose& estimate, const at::Tensor& T_ts,

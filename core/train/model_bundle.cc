@@ -2,6 +2,7 @@
 
 #include <ATen/ATen.h>
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
 #include "core/config/config.h"
@@ -42,7 +43,7 @@ StatusOr<ModelBundle> CreateModelBundle(Method method, const NoctuaConfig& confi
     NOCTUA_ASSIGN_OR_RETURN(b.colourspace, MakeColourspace(info.transform));
   }
   if (info.uses_featnet()) {
-    NOCTUA_ASSIGN_OR_RETURN(b.featnet, MakeFeatNet(vgg, config.models.FeatNetScore(), seed));
+    NOCTUA_ASSIGN_OR_RETURN(b.featnet, MakeFeatNet(vgg, config.models.FeatNet(), seed));
     b.featnet->set_recompute(config.models.RecomputeDecoders(), config.models.RecomputeBlocks());
   }
   bool perceptual = false;
@@ -85,6 +86,36 @@ Status LoadPretrainedFeatNet(const std::string& path, ModelBundle* b) {
     return InvalidArgumentError(fmt::format("{}: holds no FeatNet (method {})", path, ck.meta.method));
   }
   return LoadModuleState("featnet", ck, b->featnet.get()).WithContext(path);
+}
+
+StatusOr<NoctuaConfig> ConfigForCheckpoint(const Checkpoint& ck, const NoctuaConfig& config) {
+  if (ck.meta.config_json.empty()) return config;
+  NOCTUA_ASSIGN_OR_RETURN(NoctuaConfig trained,
+                          ParseConfig(ck.meta.config_json, "the checkpoint's config"));
+  const nlohmann::json raw = nlohmann::json::parse(ck.meta.config_json, nullptr, false);
+  auto has = [&](const char* field) {
+    return raw.is_object() && raw.contains("models") && raw["models"].is_object() &&
+           raw["models"].contains(field);
+  };
+  NoctuaConfig out = config;
+  out.models.transnet_output = trained.models.transnet_output;
+  out.models.featnet_score = trained.models.featnet_score;
+  // Fields newer than the checkpoint: it was trained the way things were before them.
+  out.models.descriptor_norm = has("descriptor_norm") ? trained.models.descriptor_norm : "none";
+  out.models.decoder_norm = has("decoder_norm") ? trained.models.decoder_norm : "batch";
+  out.train.match_temperature = trained.train.match_temperature;
+  auto note = [](const char* field, const std::string& mine, const std::string& theirs) {
+    if (mine != theirs) {
+      spdlog::info("{}: {} as the checkpoint was trained (not {})", field, theirs, mine);
+    }
+  };
+  note("models.transnet_output", config.models.transnet_output, out.models.transnet_output);
+  note("models.featnet_score", config.models.featnet_score, out.models.featnet_score);
+  note("models.descriptor_norm", config.models.descriptor_norm, out.models.descriptor_norm);
+  note("models.decoder_norm", config.models.decoder_norm, out.models.decoder_norm);
+  note("train.match_temperature", fmt::format("{}", config.train.match_temperature),
+       fmt::format("{}", out.train.match_temperature));
+  return out;
 }
 
 StatusOr<PairForward> ForwardPair(ModelBundle& b, const at::Tensor& source,

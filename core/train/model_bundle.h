@@ -59,6 +59,18 @@ void SaveBundle(const ModelBundle& bundle, Checkpoint* checkpoint);
 Status LoadBundle(const Checkpoint& checkpoint, ModelBundle* bundle);
 Status LoadPretrainedFeatNet(const std::string& path, ModelBundle* bundle);
 
+// `config` with the fields that define what a checkpoint's networks compute taken from the
+// config it was trained with (CheckpointMeta::config_json): models.transnet_output,
+// models.featnet_score, models.descriptor_norm, models.decoder_norm and
+// train.match_temperature. Networks built
+// and matched with other values than they were trained with give silently wrong poses.
+// A checkpoint written before models.descriptor_norm or models.decoder_norm existed was
+// trained with "none" and "batch".
+// A checkpoint without a config keeps `config`'s values. INVALID_ARGUMENT for a config that
+// does not parse.
+StatusOr<NoctuaConfig> ConfigForCheckpoint(const Checkpoint& checkpoint,
+                                           const NoctuaConfig& config);
+
 struct PairForward {
   at::Tensor transformed;  // TransNet output of the target (B, 3, H, W), if any
   GreyPair grey;           // colourspace outputs, if any

@@ -141,7 +141,7 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
                           MatchPair(f.source, f.target, in.source_disparity.to(dev),
                                     in.target_disparity.to(dev), camera, matcher));
   lap(&tm.matching_ms);
-  NOCTUA_ASSIGN_OR_RETURN(std::vector<RansacResult> rs, RansacPoses(m, ransac));
+  NOCTUA_ASSIGN_OR_RETURN(std::vector<RansacResult> rs, RansacPoses(m, camera.calibration(), ransac));
   lap(&tm.ransac_ms);
   const at::Tensor sk = m.source_keypoints.detach().to(at::kCPU, at::kDouble).contiguous();
   const at::Tensor tk = m.matches.target_points.detach().to(at::kCPU, at::kDouble).contiguous();

@@ -43,6 +43,9 @@ Status TrainOptions::Validate() const {
     return InvalidArgumentError("train.outlier_tolerance: must be finite and > 0");
   }
   if (min_inliers < 3) return InvalidArgumentError("train.min_inliers: must be >= 3");
+  if (!std::isfinite(visibility_tolerance) || visibility_tolerance <= 0) {
+    return InvalidArgumentError("train.visibility_tolerance: must be finite and > 0");
+  }
   if (!std::isfinite(match_temperature) || match_temperature <= 0) {
     return InvalidArgumentError("train.match_temperature: must be finite and > 0");
   }
@@ -62,8 +65,12 @@ void TrainOptions::VisitFields(FieldVisitor& v) {
   v.Field("keypoint_only_epochs", keypoint_only_epochs,
           "warm-up epochs with the keypoint loss only");
   v.Field("outlier_tolerance", outlier_tolerance,
-          "ground-truth outlier rejection: planar vehicle-frame error (m)");
+          "ground-truth outlier rejection tolerance, in the unit of models.outlier_check "
+          "(stereo, 2d: pixels; planar, 3d: metres; the public code: planar 3.0)");
   v.Field("min_inliers", min_inliers, "skip a pair with fewer ground-truth inliers");
+  v.Field("visibility_tolerance", visibility_tolerance,
+          "keypoint supervision 'visible': disparity agreement (px) for a true correspondence "
+          "to count as unoccluded");
   v.Field("match_temperature", match_temperature, "soft-matcher softmax temperature tau");
   v.Field("precision", precision,
           "float32, or bf16: autocast the networks' convolutions on CUDA (rest float32)");

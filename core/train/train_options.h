@@ -31,6 +31,9 @@ struct TrainOptions {
   int keypoint_only_epochs = 0;   // public warm-up: pose loss switched on after these
   double outlier_tolerance = 3.0; // training outlier rejection: planar vehicle-frame error (m)
   int min_inliers = 6;            // fewer ground-truth inliers: the pair is skipped
+  // models.keypoint_supervision "visible": a true correspondence counts as unoccluded where
+  // the target's disparity there is within this many pixels of the true point's.
+  double visibility_tolerance = 1.0;
   double match_temperature = 100.0;  // tau of the soft matcher (public: 1 / 0.01)
   // "float32", or "bf16": bf16 autocast for the networks' convolutions on CUDA (heads,
   // matching, geometry, SVD and loss reductions stay float32; core/models/autocast.h).

@@ -148,11 +148,16 @@ StatusOr<StepLosses> StageTrainer::ForwardBackward(const PairBatch& batch, bool 
     fo.inliers.tolerance = config_.train.outlier_tolerance;
     fo.inliers.min_inliers = config_.train.min_inliers;
     fo.reduction = config_.models.Reduction();
+    fo.keypoint = config_.models.KeypointError();
+    fo.supervision = config_.models.KeypointMatches();
+    fo.visibility_tolerance = config_.train.visibility_tolerance;
     fo.rotation_weight = w.rotation;
     fo.pose = pose_enabled && L.pose;
     NOCTUA_ASSIGN_OR_RETURN(FeatureLosses fl,
                             ComputeFeatureLosses(m, batch.T_ts.to(dev), T_sv_, calib, fo));
     out.usable_pairs = fl.num_usable;
+    out.mean_inliers = fl.inliers.num_inliers.to(at::kDouble).mean().item<double>();
+    out.mean_supervised = fl.supervised.sum(1).to(at::kDouble).mean().item<double>();
     if (fl.num_usable > 0) {
       if (L.keypoint) {
         total = total + w.keypoint * fl.keypoint;

@@ -25,6 +25,8 @@ struct StepLosses {
   double total = 0;
   int64_t pairs = 0;         // pairs in the batch
   int64_t usable_pairs = 0;  // pairs with enough ground-truth inliers (feature losses)
+  double mean_inliers = 0;     // ground-truth inliers per pair (the pose loss's matches)
+  double mean_supervised = 0;  // matches per pair the keypoint loss counts
   bool has_gradient = false;  // false: nothing to learn from this batch (no usable pair)
 };
 

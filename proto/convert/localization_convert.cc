@@ -258,6 +258,12 @@ StatusOr<RansacOptions> DecodeRansacOptions(const v1::RansacOptions& msg,
   if (msg.has_local_refinement()) o.local_refinement = msg.local_refinement().value();
   if (msg.has_refit_rounds()) o.refit_rounds = msg.refit_rounds().value();
   if (msg.has_seed()) o.seed = msg.seed().value();
+  if (msg.has_inlier_metric()) o.inlier_metric = msg.inlier_metric().value();
+  if (msg.has_inlier_threshold_px()) o.inlier_threshold_px = msg.inlier_threshold_px().value();
+  if (msg.has_refine_reprojection()) o.refine_reprojection = msg.refine_reprojection().value();
+  if (msg.has_max_translation_sigma()) {
+    o.max_translation_sigma = msg.max_translation_sigma().value();
+  }
   // An iteration count without the adaptive cap raised with it would fail validation with a
   // message about max_iterations the caller never sent: raise the cap along.
   if (msg.has_iterations() && !msg.has_max_iterations() && o.max_iterations < o.iterations) {
@@ -353,6 +359,8 @@ v1::Outcome ToProto(RansacOutcome outcome) {
       return v1::OUTCOME_DEGENERATE;
     case RansacOutcome::kTooFewInliers:
       return v1::OUTCOME_TOO_FEW_INLIERS;
+    case RansacOutcome::kPoorlyConstrained:
+      return v1::OUTCOME_POORLY_CONSTRAINED;
   }
   return v1::OUTCOME_UNSPECIFIED;
 }
@@ -367,6 +375,8 @@ StatusOr<RansacOutcome> FromProto(v1::Outcome outcome, std::string_view field) {
       return RansacOutcome::kDegenerate;
     case v1::OUTCOME_TOO_FEW_INLIERS:
       return RansacOutcome::kTooFewInliers;
+    case v1::OUTCOME_POORLY_CONSTRAINED:
+      return RansacOutcome::kPoorlyConstrained;
     default:
       break;
   }
@@ -479,6 +489,10 @@ void EncodeRansacOptions(const RansacOptions& o, v1::RansacOptions* msg) {
   msg->mutable_local_refinement()->set_value(o.local_refinement);
   msg->mutable_refit_rounds()->set_value(o.refit_rounds);
   msg->mutable_seed()->set_value(o.seed);
+  msg->mutable_inlier_metric()->set_value(o.inlier_metric);
+  msg->mutable_inlier_threshold_px()->set_value(o.inlier_threshold_px);
+  msg->mutable_refine_reprojection()->set_value(o.refine_reprojection);
+  msg->mutable_max_translation_sigma()->set_value(o.max_translation_sigma);
 }
 
 }  // namespace noctua

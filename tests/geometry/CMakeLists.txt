@@ -1,5 +1,6 @@
 noctua_add_test(geometry_test
   SOURCES se3_test.cc stereo_camera_test.cc svd_pose_test.cc ransac_test.cc path_errors_test.cc
+          stereo_refine_test.cc
   LIBS noctua_geometry)
 
 if(NOCTUA_WITH_TORCH)

@@ -87,5 +87,26 @@ TEST(PathErrorTest, SummaryRmsMeanSuccessAndFailures) {
   EXPECT_NEAR(acc.Summary().success_rate, 0.5, 1e-15);
 }
 
+TEST(PathErrorTest, MediansOfAbsoluteErrorsAndNoErrorsWithoutALocalizedPair) {
+  PathErrorAccumulator acc;
+  acc.AddFailure(2);
+  EXPECT_FALSE(acc.Summary().has_errors());
+  acc.AddLocalized({0.5, -0.1, 4.0}, 10);
+  acc.AddLocalized({-0.1, 0.3, -1.0}, 10);
+  acc.AddLocalized({2.0, 0.0, 0.5}, 10);
+  PathErrorSummary s = acc.Summary();
+  EXPECT_TRUE(s.has_errors());
+  EXPECT_DOUBLE_EQ(s.median_abs_dx, 0.5);  // of 0.1, 0.5, 2.0; the failure does not count
+  EXPECT_DOUBLE_EQ(s.median_abs_dy, 0.1);
+  EXPECT_DOUBLE_EQ(s.median_abs_dtheta_deg, 1.0);
+  PathErrorAccumulator more;  // an even count: the mean of the middle two
+  more.AddLocalized({-0.3, 0.2, 3.0}, 10);
+  acc.Merge(more);
+  s = acc.Summary();
+  EXPECT_DOUBLE_EQ(s.median_abs_dx, 0.4);
+  EXPECT_DOUBLE_EQ(s.median_abs_dy, 0.15);
+  EXPECT_DOUBLE_EQ(s.median_abs_dtheta_deg, 2.0);
+}
+
 }  // namespace
 }  // namespace noctua

@@ -299,12 +299,20 @@ TEST(LocalizationConvertTest, RansacFieldsOverrideOnlyWhatIsSet) {
   all.local_refinement = false;
   all.refit_rounds = 3;
   all.seed = 7;
+  all.inlier_metric = "euclidean";
+  all.inlier_threshold_px = 3.5;
+  all.refine_reprojection = false;
+  all.max_translation_sigma = 0.2;
   v1::RansacOptions full;
   EncodeRansacOptions(all, &full);
   StatusOr<RansacOptions> back = DecodeRansacOptions(full, RansacOptions{}, Limits());
   ASSERT_TRUE(back.ok());
   EXPECT_EQ(back->sample_size, 5);
   EXPECT_EQ(back->inlier_threshold, 0.25);
+  EXPECT_EQ(back->inlier_metric, "euclidean");
+  EXPECT_EQ(back->inlier_threshold_px, 3.5);
+  EXPECT_FALSE(back->refine_reprojection);
+  EXPECT_EQ(back->max_translation_sigma, 0.2);
   EXPECT_EQ(back->early_exit_ratio, 0.9);
   EXPECT_EQ(back->min_inliers, 9);
   EXPECT_EQ(back->confidence, 0.99);
@@ -380,7 +388,7 @@ TEST(LocalizationConvertTest, ResponseCarriesThePoseThreeWaysAndInTheVehicleFram
 
   // Each failure outcome has its own value and name.
   for (RansacOutcome o : {RansacOutcome::kTooFewPoints, RansacOutcome::kDegenerate,
-                          RansacOutcome::kTooFewInliers}) {
+                          RansacOutcome::kTooFewInliers, RansacOutcome::kPoorlyConstrained}) {
     result.outcome = o;
     EncodeLocalizeResponse(result, t, 0, false, false, mounting, &msg);
     EXPECT_EQ(*FromProto(msg.outcome(), "outcome"), o);

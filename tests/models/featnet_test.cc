@@ -43,7 +43,7 @@ TEST(FeatNetTest, ShapesRangesAndOneKeypointPerCellInsideItsCell) {
 
 TEST(FeatNetTest, DescriptorsAreTheResizedEncoderTapsInOrder) {
   c10::NoGradGuard g;
-  FeatNet net;
+  FeatNet net(FeatNetOptions{ScoreActivation::kSigmoid, DescriptorNorm::kNone});
   at::Tensor x = testing::Rand({1, 3, 32, 48}, 2);
   FeatNetOutput o = net->forward(x);
   Vgg16Taps e = net->encoder().forward(x);
@@ -61,9 +61,30 @@ TEST(FeatNetTest, DescriptorsAreTheResizedEncoderTapsInOrder) {
             1e-6);
 }
 
+// kImage (the default): each channel of the dense map standardised over the image's pixels,
+// per image of the batch; computed here from the taps of the same network without it.
+TEST(FeatNetTest, ImageDescriptorNormStandardisesEachChannelOverEachImage) {
+  c10::NoGradGuard g;
+  at::manual_seed(3);  // the same initial weights for both
+  FeatNet plain(FeatNetOptions{ScoreActivation::kSigmoid, DescriptorNorm::kNone});
+  at::manual_seed(3);
+  FeatNet normed(FeatNetOptions{ScoreActivation::kSigmoid, DescriptorNorm::kImage});
+  at::Tensor x = testing::Rand({2, 3, 32, 48}, 4);
+  x[1].mul_(0.1);  // a dark second image: its statistics must not leak into the first's
+  const at::Tensor raw = plain->forward(x).descriptors.to(at::kDouble);
+  const at::Tensor d = normed->forward(x).descriptors.to(at::kDouble);
+  for (int64_t i = 0; i < 2; ++i) {
+    at::Tensor r = raw[i].reshape({960, -1});
+    at::Tensor c = r - r.mean(1, true);
+    at::Tensor expect = c / (c.pow(2).mean(1, true) + 1e-10).sqrt();
+    EXPECT_LE((d[i].reshape({960, -1}) - expect).abs().max().item<double>(), 1e-4) << i;
+  }
+  EXPECT_LE(d.mean({2, 3}).abs().max().item<double>(), 1e-5);
+}
+
 TEST(FeatNetTest, ImageSoftmaxScoresPeakAtOne) {
   c10::NoGradGuard g;
-  FeatNet net(ScoreActivation::kImageSoftmax);
+  FeatNet net(FeatNetOptions{ScoreActivation::kImageSoftmax});
   FeatNetOutput o = net->forward(testing::Rand({2, 3, 32, 32}, 3));
   for (int b = 0; b < 2; ++b) {
     EXPECT_NEAR(o.scores[b].max().item<double>(), 1.0, 1e-6);
@@ -91,8 +112,8 @@ TEST(FeatNetTest, GradientsAreFiniteEverywhere) {
 TEST(FeatNetTest, FallbackEncoderIsTorchvisionsInitialisationFromASeed) {
   StatusOr<ResolvedVgg16Weights> w = ResolveVgg16Weights(Vgg16Options{});
   ASSERT_TRUE(w.ok());
-  StatusOr<FeatNet> a = MakeFeatNet(*w, ScoreActivation::kSigmoid, 3);
-  StatusOr<FeatNet> b = MakeFeatNet(*w, ScoreActivation::kSigmoid, 3);
+  StatusOr<FeatNet> a = MakeFeatNet(*w, FeatNetOptions{}, 3);
+  StatusOr<FeatNet> b = MakeFeatNet(*w, FeatNetOptions{}, 3);
   ASSERT_TRUE(a.ok() && b.ok());
   EXPECT_TRUE((*a)->encoder().conv(26)->weight.equal((*b)->encoder().conv(26)->weight));
   // fan_out: std sqrt(2 / (C_out 9)) for conv 5 (64 -> 128).

@@ -69,6 +69,7 @@ TEST(PairPipelineTest, RecoversAKnownShiftAndPoseExactly) {
   const at::Tensor T = Se3ToTensor(s.T_ts, at::TensorOptions().dtype(at::kFloat)).unsqueeze(0);
   FeatureLossOptions fo;
   fo.inliers.check = OutlierCheck::kPlanar;
+  fo.keypoint = KeypointLoss::k3d;
   StatusOr<FeatureLosses> l = ComputeFeatureLosses(*m, T, CameraMounting::InTheDark().T_sv(),
                                                    cam.calibration(), fo);
   ASSERT_TRUE(l.ok()) << l.status();
@@ -89,8 +90,24 @@ TEST(PairPipelineTest, RecoversAKnownShiftAndPoseExactly) {
   EXPECT_NEAR(lw->keypoint.item<double>(), 0.04 / 3, 1e-4);
   EXPECT_NEAR(lw->pose.item<double>(), 0.04 / 3, 1e-4);
 
+  // In pixels: 0.2 m of x error at 10 m is fu 0.2 / 10 = 2 px in u (none in v or d), so the
+  // keypoint loss is 2^2 / 2 coordinates, and the stereo check passes every match at 3 px
+  // and none at 1.5 px.
+  fo.keypoint = KeypointLoss::kReprojection;
+  fo.inliers.check = OutlierCheck::kStereo;
+  fo.inliers.tolerance = 3.0;
+  lw = ComputeFeatureLosses(*m, Tw, CameraMounting::InTheDark().T_sv(), cam.calibration(), fo);
+  ASSERT_TRUE(lw.ok()) << lw.status();
+  EXPECT_EQ(lw->inliers.num_inliers[0].item<int64_t>(), 12);
+  EXPECT_NEAR(lw->inliers.error.max().item<double>(), 2.0, 1e-3);
+  EXPECT_NEAR(lw->keypoint.item<double>(), 2.0, 1e-3);
+  fo.inliers.tolerance = 1.5;
+  lw = ComputeFeatureLosses(*m, Tw, CameraMounting::InTheDark().T_sv(), cam.calibration(), fo);
+  ASSERT_TRUE(lw.ok());
+  EXPECT_EQ(lw->num_usable, 0);
+
   RansacOptions ro;
-  StatusOr<std::vector<RansacResult>> r = RansacPoses(*m, ro);
+  StatusOr<std::vector<RansacResult>> r = RansacPoses(*m, cam.calibration(), ro);
   ASSERT_TRUE(r.ok()) << r.status();
   ASSERT_EQ(r->size(), 1u);
   ASSERT_TRUE((*r)[0].ok()) << RansacOutcomeName((*r)[0].outcome);

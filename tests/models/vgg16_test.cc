@@ -69,7 +69,7 @@ TEST(Vgg16Test, ImportFromTorchvisionIsExact) {
   const at::Tensor* input = FindTensor(*r, "input");
   ASSERT_NE(input, nullptr);
 
-  StatusOr<FeatNet> featnet = MakeFeatNet(*resolved, ScoreActivation::kSigmoid, 0);
+  StatusOr<FeatNet> featnet = MakeFeatNet(*resolved, FeatNetOptions{}, 0);
   ASSERT_TRUE(featnet.ok()) << featnet.status();
   StatusOr<LossNetwork> loss = MakeLossNetwork(*resolved);
   ASSERT_TRUE(loss.ok()) << loss.status();

@@ -70,13 +70,18 @@ def row_cells(summary):
     if summary is None or summary.get("pairs", 0) == 0:
         return None
     loc = summary["localized"] > 0
-    return [fmt(summary["rms_dx_m"] if loc else None, 3), fmt(summary["rms_dy_m"] if loc else None, 3),
-            fmt(summary["rms_dtheta_deg"] if loc else None, 2), fmt(summary["mean_inliers"], 1),
-            f"{100 * summary['success_rate']:.1f}%", str(summary["failed"]), str(summary["pairs"])]
+
+    def err(key, digits):  # RMS and median |.| over the localized pairs; "-" when none was
+        return fmt(summary.get(key) if loc else None, digits)
+    return [err("rms_dx_m", 3), err("median_abs_dx_m", 3), err("rms_dy_m", 3),
+            err("median_abs_dy_m", 3), err("rms_dtheta_deg", 2), err("median_abs_dtheta_deg", 2),
+            fmt(summary["mean_inliers"], 1), f"{100 * summary['success_rate']:.1f}%",
+            str(summary["failed"]), str(summary["pairs"])]
 
 
-HEADER = ("| method | dx (m) | dy (m) | dθ (deg) | inliers | success | failed | pairs |\n"
-          "|---|---:|---:|---:|---:|---:|---:|---:|\n")
+HEADER = ("| method | dx (m) | med dx | dy (m) | med dy | dθ (deg) | med dθ | inliers | success "
+          "| failed | pairs |\n"
+          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n")
 
 
 def tables(evals):
@@ -226,7 +231,8 @@ def main():
     with open(os.path.join(args.results, "report.md"), "w") as f:
         f.write(f"# Results: scale {args.scale}, {args.steps} steps x batch {args.batch} per trained "
                 f"stage, {args.device}\n\n")
-        f.write(f"RMS errors over localized pairs; success = {SUCCESS}; a failure is a pair "
+        f.write(f"RMS and median absolute errors over localized pairs (\"-\": none was "
+                f"localized); success = {SUCCESS}; a failure is a pair "
                 "without a pose.\n\n" + note)
         f.write(tables(evals))
         if train_md:

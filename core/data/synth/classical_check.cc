@@ -176,7 +176,8 @@ StatusOr<ClassicalCheckReport> RunClassicalCheck(const Synthesizer& synth,
     ro.seed = static_cast<int64_t>(i);
     NOCTUA_ASSIGN_OR_RETURN(
         RansacResult r,
-        RunRansac(src, tgt, Eigen::VectorXd::Ones(static_cast<Eigen::Index>(matches.size())), ro));
+        RunRansac(src, tgt, Eigen::VectorXd::Ones(static_cast<Eigen::Index>(matches.size())), ro,
+                  &camera.calibration()));
     res.inliers = r.num_inliers;
     if (r.ok()) {
       // Truth from the edge as written: T_(0,k)_(r,j), inverted to target <- source.

@@ -1,0 +1,146 @@
+#include "core/geometry/stereo_refine.h"
+
+#include <cmath>
+#include <numeric>
+#include <random>
+
+#include <Eigen/Eigenvalues>
+#include <gtest/gtest.h>
+
+#include "core/geometry/svd_pose.h"
+
+namespace noctua {
+namespace {
+
+// Points seen by a stereo camera (In-the-Dark calibration at 512 x 384) from 3 to 60 m,
+// before and after a 0.8 m forward motion with a small turn, observed with Gaussian pixel
+// noise in (u, v, d) in both frames.
+struct Scene {
+  StereoCamera camera = *StereoCamera::Create(StereoCalibration{});
+  SE3 T = SE3(Eigen::AngleAxisd(0.03, Eigen::Vector3d::UnitY()).toRotationMatrix(),
+              Eigen::Vector3d(0.1, 0.02, -0.8));
+  Eigen::Matrix3Xd P, Q;
+  Eigen::VectorXd w;
+  std::vector<int> all;
+};
+
+Scene MakeScene(uint64_t seed, int n, double noise_px) {
+  Scene s;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  std::normal_distribution<double> gauss(0.0, noise_px);
+  s.P.resize(3, n);
+  s.Q.resize(3, n);
+  s.w = Eigen::VectorXd::Ones(n);
+  const StereoCalibration& c = s.camera.calibration();
+  auto observe = [&](const Eigen::Vector3d& x) {
+    Eigen::Vector3d uvd = s.camera.Project(x) + Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng));
+    uvd.z() = std::max(uvd.z(), 0.2);
+    return s.camera.BackProject(uvd);
+  };
+  for (int i = 0; i < n; ++i) {
+    const double z = 3.0 + 57.0 * uni(rng) * uni(rng);
+    const Eigen::Vector3d p = s.camera.BackProject(512 * uni(rng), 384 * uni(rng),
+                                                   c.fu * c.baseline / z);
+    s.P.col(i) = observe(p);
+    s.Q.col(i) = observe(s.T * p);
+    s.all.push_back(i);
+  }
+  return s;
+}
+
+double Cost(const Scene& s, const SE3& T) {
+  double cost = 0;
+  for (int i : s.all) {
+    const Eigen::Vector3d a = s.camera.Project(T * Eigen::Vector3d(s.P.col(i)));
+    const Eigen::Vector3d b = s.camera.Project(s.Q.col(i));
+    cost += s.w(i) * (a - b).squaredNorm();
+  }
+  return cost;
+}
+
+TEST(StereoRefineTest, ExactDataFromAPerturbedStartGivesTheTruePose) {
+  Scene s = MakeScene(1, 60, 0.0);
+  const SE3 start = SE3::Exp((Vector6d() << 0.2, -0.1, 0.3, 0.02, -0.01, 0.03).finished()) * s.T;
+  StatusOr<StereoRefinement> r =
+      RefinePoseStereo(s.P, s.Q, s.w, s.all, s.camera.calibration(), start, 20);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_LT(SE3::TranslationDistance(r->T, s.T), 1e-8);
+  EXPECT_LT(SE3::RotationAngle(r->T, s.T), 1e-9);
+  EXPECT_LT(r->rms_px, 1e-6);
+}
+
+// At the refined pose the reprojection cost (computed here with StereoCamera::Project) is
+// at a minimum: no small step along any of the 6 directions lowers it, and it is below the
+// cost of the weighted SVD pose the refinement starts from.
+TEST(StereoRefineTest, RefinedPoseMinimisesTheReprojectionCost) {
+  Scene s = MakeScene(2, 80, 0.5);
+  s.w = Eigen::VectorXd::LinSpaced(80, 0.2, 1.0);
+  StatusOr<SE3> svd = WeightedSvdPose(s.P, s.Q, s.w);
+  ASSERT_TRUE(svd.ok());
+  StatusOr<StereoRefinement> r =
+      RefinePoseStereo(s.P, s.Q, s.w, s.all, s.camera.calibration(), *svd, 20);
+  ASSERT_TRUE(r.ok()) << r.status();
+  const double c0 = Cost(s, r->T);
+  EXPECT_LT(c0, Cost(s, *svd));
+  EXPECT_NEAR(r->rms_px, std::sqrt(c0 / s.w.sum()), 1e-9);
+  for (int k = 0; k < 6; ++k) {
+    for (double h : {-1e-4, 1e-4}) {
+      Vector6d d = Vector6d::Zero();
+      d(k) = h;
+      EXPECT_GE(Cost(s, SE3::Exp(d) * r->T), c0 - 1e-9) << "direction " << k << " step " << h;
+    }
+  }
+}
+
+// Far points carry metres of depth noise: the 3D least squares pose suffers from it, the
+// reprojection pose much less; and the predicted translation sigma matches the spread of
+// the estimates over noise draws (Monte Carlo, 200 scenes).
+TEST(StereoRefineTest, BeatsTheSvdOnFarNoisyPointsAndPredictsItsOwnSpread) {
+  std::vector<double> err_svd, err_ml, sigma;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  std::vector<Eigen::Vector3d> ts;
+  for (uint64_t seed = 0; seed < 200; ++seed) {
+    Scene s = MakeScene(100 + seed, 60, 0.5);
+    StatusOr<SE3> svd = WeightedSvdPose(s.P, s.Q, s.w);
+    ASSERT_TRUE(svd.ok());
+    StatusOr<StereoRefinement> r =
+        RefinePoseStereo(s.P, s.Q, s.w, s.all, s.camera.calibration(), *svd, 20);
+    ASSERT_TRUE(r.ok()) << r.status();
+    err_svd.push_back(SE3::TranslationDistance(*svd, s.T));
+    err_ml.push_back(SE3::TranslationDistance(r->T, s.T));
+    sigma.push_back(r->translation_sigma);
+    ts.push_back(r->T.translation() - s.T.translation());
+    mean += ts.back();
+  }
+  auto avg = [](const std::vector<double>& v) {
+    return std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
+  };
+  EXPECT_LT(avg(err_ml), 0.5 * avg(err_svd));
+  mean /= static_cast<double>(ts.size());
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const Eigen::Vector3d& t : ts) cov += (t - mean) * (t - mean).transpose();
+  cov /= static_cast<double>(ts.size() - 1);
+  const double worst = std::sqrt(cov.selfadjointView<Eigen::Lower>().eigenvalues().maxCoeff());
+  EXPECT_NEAR(avg(sigma), worst, 0.35 * worst);
+  std::printf("mean translation error: svd %.3f m, reprojection %.3f m; sigma predicted %.3f, "
+              "observed %.3f m\n", avg(err_svd), avg(err_ml), avg(sigma), worst);
+}
+
+TEST(StereoRefineTest, RefusesTooFewAndDegenerateSets) {
+  Scene s = MakeScene(3, 10, 0.0);
+  const StereoCalibration& c = s.camera.calibration();
+  EXPECT_EQ(RefinePoseStereo(s.P, s.Q, s.w, {0, 1}, c, s.T).status().code(),
+            StatusCode::kFailedPrecondition);
+  // Three copies of one point: rotation about it and depth along it are free.
+  Eigen::Matrix3Xd P(3, 3), Q(3, 3);
+  for (int i = 0; i < 3; ++i) {
+    P.col(i) = s.P.col(0);
+    Q.col(i) = s.Q.col(0);
+  }
+  EXPECT_EQ(RefinePoseStereo(P, Q, Eigen::VectorXd::Ones(3), {0, 1, 2}, c, s.T).status().code(),
+            StatusCode::kFailedPrecondition);
+}
+
+}  // namespace
+}  // namespace noctua
