@@ -90,6 +90,10 @@ void AddTrainCommand(CLI::App* app, const CommonFlags* common, std::function<int
   cmd->add_option("--max-steps", f->options.max_steps,
                   "Optimiser steps per stage (0: train.epochs full epochs)")
       ->capture_default_str();
+  cmd->add_option("--max-seconds", f->options.max_seconds,
+                  "Wall-clock budget per stage: stop after the step that passes it and write "
+                  "the final checkpoint (0: no budget)")
+      ->capture_default_str();
   cmd->add_option("--checkpoint-every", f->options.checkpoint_every,
                   "Steps between checkpoints")
       ->capture_default_str();

@@ -54,27 +54,13 @@ double Median(std::vector<double> v) {
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
-// Where the soft matches land against the ground truth: for each source keypoint with valid
-// depth (its disparity sampled as the pipeline does, nearest pixel), the pixel distance
-// between its match and the projection of T_ts p_s into the target image.
+// Where the soft matches land against the ground truth (TrueMatchErrors).
 struct MatchQuality {
   std::vector<double> errors_px;
   void Add(const PairInference& r, const at::Tensor& source_disparity, const SE3& T_ts,
            const StereoCamera& camera) {
-    at::Tensor d = source_disparity.to(at::kFloat).contiguous();
-    auto da = d.accessor<float, 2>();
-    const int64_t H = d.size(0), W = d.size(1);
-    for (size_t j = 0; j < r.source_points.size(); ++j) {
-      const Eigen::Vector2d& s = r.source_points[j];
-      const int64_t u = std::clamp<int64_t>(std::lround(s.x()), 0, W - 1);
-      const int64_t v = std::clamp<int64_t>(std::lround(s.y()), 0, H - 1);
-      const double disp = da[v][u];
-      if (!camera.IsValidDisparity(disp)) continue;
-      const Eigen::Vector3d p = T_ts * camera.BackProject(s.x(), s.y(), disp);
-      if (!(p.z() > 0)) continue;
-      const Eigen::Vector3d uvd = camera.Project(p);
-      errors_px.push_back((uvd.head<2>() - r.target_points[j]).norm());
-    }
+    const std::vector<double> e = TrueMatchErrors(r, source_disparity, T_ts, camera);
+    errors_px.insert(errors_px.end(), e.begin(), e.end());
   }
   double FractionBelow(double px) const {
     if (errors_px.empty()) return 0;

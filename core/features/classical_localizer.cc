@@ -202,6 +202,7 @@ StatusOr<ClassicalLocalization> LocalizeClassical(const ClassicalStereoFrame& so
                                                       &camera.calibration()));
   result.outcome = r.outcome;
   result.num_inliers = r.num_inliers;
+  result.translation_sigma = r.translation_sigma;
   result.inlier_mask = r.inlier_mask;
   if (r.ok()) result.T_target_source = RelativePose(r.T);
   return result;

@@ -67,6 +67,7 @@ struct ClassicalLocalization {
   RansacOutcome outcome = RansacOutcome::kTooFewPoints;
   RelativePose T_target_source;  // identity unless localized
   int num_inliers = 0;           // RANSAC's best hypothesis (also when too few to localize)
+  double translation_sigma = 0;  // metres (RansacResult); 0 when not computed
   // Diagnostics: keypoints found, keypoints with a valid depth, ratio-test matches.
   int source_keypoints = 0, target_keypoints = 0;
   int source_with_depth = 0, target_with_depth = 0;

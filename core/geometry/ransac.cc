@@ -260,25 +260,17 @@ StatusOr<RansacResult> RunRansac(const Eigen::Matrix3Xd& P, const Eigen::Matrix3
     return result;
   }
 
-  // Refit on all inliers until the inlier set stops changing.
-  for (int round = 0; round < opt.refit_rounds; ++round) {
-    StatusOr<SE3> refit = WeightedSvdPoseSubset(P, Q, w, best_inliers);
-    if (!refit.ok()) break;  // inliers degenerate: keep the sample's model
-    Score s = Evaluate(*refit, P, Q, candidates, test, &inliers);
-    const bool stable = inliers == best_inliers;
-    if (s.inliers < opt.min_inliers) break;
-    best_T = *refit;
-    best = s;
-    best_inliers = inliers;
-    if (stable) break;
-  }
-  // Maximum likelihood under pixel noise, re-classifying the inliers until they settle.
+  // The final pose, refit on all inliers until the inlier set stops changing: by maximum
+  // likelihood under pixel noise (Gauss-Newton on the reprojection error) where the metric
+  // is the reprojection error, else (or where that is degenerate) by weighted SVD. The SVD
+  // is not run before Gauss-Newton: its 3D least squares lets one far match's depth error
+  // drag the pose until true inliers fall out of the set.
   bool refined = false;
   if (opt.Metric() == InlierMetric::kReprojection && opt.refine_reprojection) {
     for (int round = 0; round < opt.refit_rounds; ++round) {
       StatusOr<StereoRefinement> r =
           RefinePoseStereo(P, Q, w, best_inliers, *camera, best_T, /*max_iterations=*/10);
-      if (!r.ok()) break;  // degenerate for Gauss-Newton: keep the SVD pose
+      if (!r.ok()) break;  // degenerate for Gauss-Newton: the SVD below
       Score s = Evaluate(r->T, P, Q, candidates, test, &inliers);
       if (s.inliers < opt.min_inliers) break;
       const bool stable = inliers == best_inliers;
@@ -290,6 +282,17 @@ StatusOr<RansacResult> RunRansac(const Eigen::Matrix3Xd& P, const Eigen::Matrix3
       best_inliers = inliers;
       if (stable) break;
     }
+  }
+  for (int round = 0; !refined && round < opt.refit_rounds; ++round) {
+    StatusOr<SE3> refit = WeightedSvdPoseSubset(P, Q, w, best_inliers);
+    if (!refit.ok()) break;  // inliers degenerate: keep the sample's model
+    Score s = Evaluate(*refit, P, Q, candidates, test, &inliers);
+    const bool stable = inliers == best_inliers;
+    if (s.inliers < opt.min_inliers) break;
+    best_T = *refit;
+    best = s;
+    best_inliers = inliers;
+    if (stable) break;
   }
   result.num_inliers = best.inliers;
   if (best.inliers < opt.min_inliers) {

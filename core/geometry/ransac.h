@@ -61,7 +61,10 @@ struct RansacOptions {
   bool local_refinement = true;
   int refit_rounds = 5;  // refits of the final model on its inliers, until stable
   bool refine_reprojection = true;     // reprojection metric: Gauss-Newton final refit
-  double max_translation_sigma = 0.0;  // metres; 0: no check (reprojection + refinement only)
+  // Metres; 0: no check (reprojection + refinement only). 0.1: a pose whose translation is
+  // uncertain by more than 10 cm (1 sigma), or whose inliers Gauss-Newton cannot refine, is
+  // not reported (measured on SIFT and SURF: the errors stay within a few sigma).
+  double max_translation_sigma = 0.1;
   int64_t seed = 0;
 
   // INVALID_ARGUMENT naming the field ("ransac.sample_size: ...") for nonsense values.

@@ -136,6 +136,7 @@ class ClassicalLocalizerImpl final : public Localizer {
     result.outcome = r.outcome;
     result.inliers = r.num_inliers;
     result.candidates = r.num_candidates;
+    result.translation_sigma = r.translation_sigma;
     result.inlier_mask = std::move(r.inlier_mask);
     if (r.ok()) result.T_target_source = RelativePose(r.T);
     return result;

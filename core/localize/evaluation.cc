@@ -138,6 +138,7 @@ StatusOr<MethodEvaluation> Evaluate(const Localizer& localizer, const UtiasDatas
     o.darkness = darkness.count(s.target.run) ? darkness[s.target.run] : Darkness::kUnknown;
     o.localized = r.localized();
     o.inliers = r.inliers;
+    o.translation_sigma = r.translation_sigma;
     o.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     total_ms += o.ms;
     if (o.localized) {
@@ -201,6 +202,7 @@ std::string EvaluationsToJson(const std::vector<MethodEvaluation>& evals) {
                        {"dy_m", p.error.dy},
                        {"dtheta_deg", p.error.dtheta_deg},
                        {"inliers", p.inliers},
+                       {"translation_sigma_m", p.translation_sigma},
                        {"ms", p.ms}});
     }
     j["pairs"] = std::move(pairs);

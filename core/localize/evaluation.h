@@ -41,6 +41,7 @@ struct PairOutcome {
   bool localized = false;
   PathError error;  // valid when localized
   int inliers = 0;
+  double translation_sigma = 0;  // metres, the pose's own uncertainty (0: not computed)
   double ms = 0;    // wall time of this pair (disparity + networks + matching + RANSAC)
 };
 

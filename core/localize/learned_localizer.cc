@@ -247,6 +247,7 @@ class LearnedLocalizerImpl final : public Localizer {
       result.T_target_source = p.T_target_source;
       result.inliers = p.inliers;
       result.candidates = p.candidates;
+      result.translation_sigma = p.translation_sigma;
       result.source_points = std::move(p.source_points);
       result.target_points = std::move(p.target_points);
       result.inlier_mask = std::move(p.inlier_mask);

@@ -74,6 +74,9 @@ struct LocalizationResult {
   RelativePose T_target_source;  // identity unless localized
   int inliers = 0;
   int candidates = 0;  // matches that entered RANSAC (positive weight)
+  // The pose's translation standard deviation along its worst direction (metres), from the
+  // reprojection refinement's covariance (RansacResult); 0 when not computed.
+  double translation_sigma = 0;
   double inlier_ratio() const {
     return candidates > 0 ? static_cast<double>(inliers) / candidates : 0.0;
   }

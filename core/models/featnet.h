@@ -31,6 +31,7 @@
 #include <torch/nn/module.h>
 #include <torch/nn/modules/batchnorm.h>
 #include <torch/nn/modules/conv.h>
+#include <torch/nn/functional/instancenorm.h>  // needed first by the module header (1.13)
 #include <torch/nn/modules/instancenorm.h>
 #include <torch/nn/pimpl.h>
 

@@ -3,6 +3,7 @@
 #include <ATen/ATen.h>
 #include <fmt/format.h>
 
+#include "core/models/stereo_points.h"
 #include "core/models/tensor_checks.h"
 
 namespace noctua {
@@ -25,6 +26,9 @@ StatusOr<PairMatches> MatchPair(const FeatNetOutput& source, const FeatNetOutput
     out.valid = out.source.valid & out.target.valid;
     out.target_disparity = target_disparity.dim() == 3 ? target_disparity.unsqueeze(1)
                                                        : target_disparity;
+    out.source_descriptors = source.keypoint_descriptors;
+    out.target_dense = target.descriptors;
+    out.temperature = matcher.temperature;
     out.weights = at::where(out.valid, out.matches.weights, at::zeros_like(out.matches.weights));
     return out;
   });
@@ -60,6 +64,18 @@ StatusOr<FeatureLosses> ComputeFeatureLosses(const PairMatches& m, const at::Ten
                                                 out.supervised, options.reduction,
                                                 options.keypoint, calibration, huber));
     out.keypoint = MeanOverUsable(kp, kp_usable);
+    // Matching loss: -log p(true correspondence), averaged over each pair's supervised matches.
+    at::Tensor truth = ProjectPoints(TransformPoints(T_ts.to(m.source.points.scalar_type()),
+                                                     m.source.points.detach()),
+                                     calibration);
+    truth = at::where(out.supervised.unsqueeze(-1), truth, at::zeros_like(truth));
+    NOCTUA_ASSIGN_OR_RETURN(at::Tensor logp,
+                            MatchLogProbability(m.source_descriptors, m.target_dense,
+                                                m.matches.log_normaliser, truth, m.temperature));
+    at::Tensor sup = out.supervised.to(logp.scalar_type());
+    at::Tensor nll = -(at::where(out.supervised, logp, at::zeros_like(logp))).sum(1) /
+                     sup.sum(1).clamp_min(1.0);
+    out.match = MeanOverUsable(nll, kp_usable);
     at::Tensor w = at::where(out.inliers.inliers, m.weights, at::zeros_like(m.weights));
     if (options.pose) {
       NOCTUA_ASSIGN_OR_RETURN(out.estimate, EstimatePoseUsable(m.source.points, m.target.points,

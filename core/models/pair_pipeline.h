@@ -4,7 +4,12 @@
 //   MatchPair            soft matches of the source keypoints in the dense target, 3D points
 //                        of both ends from their own disparity, weights (0 where invalid)
 //   ComputeFeatureLosses ground-truth inliers, weighted SVD pose of the usable pairs, keypoint
-//                        and pose losses (training)
+//                        and pose losses (training), and the matching loss: the negative
+//                        log-probability the matcher's softmax gives the true correspondence
+//                        of each supervised keypoint (MatchLogProbability). The soft arg-max's
+//                        own gradient at the truth is proportional to the probability already
+//                        there, close to 0 for a wrong match of an untrained network; this
+//                        term's is not (docs/training.md, "Learning")
 //   RansacPoses          RANSAC on the weighted 3D matches, per pair (inference)
 // Thread-safety: pure functions.
 #ifndef NOCTUA_CORE_MODELS_PAIR_PIPELINE_H_
@@ -35,6 +40,9 @@ struct PairMatches {
   at::Tensor valid;             // (B, N) both ends valid
   at::Tensor weights;           // (B, N) matches.weights, 0 where not valid
   at::Tensor target_disparity;  // (B, 1, H, W) the target's, as given (visibility checks)
+  at::Tensor source_descriptors;  // (B, N, C) normalised, as matched (the matching loss)
+  at::Tensor target_dense;        // (B, C, H, W) the target's dense descriptors, likewise
+  double temperature = 100.0;     // the matcher's tau
 };
 
 // source, target: FeatNet outputs of the source (day) and target (night or transformed) left
@@ -57,6 +65,7 @@ struct FeatureLossOptions {
 
 struct FeatureLosses {
   at::Tensor keypoint;     // scalar: mean over the pairs with supervised matches (or 0)
+  at::Tensor match;        // scalar: mean matching loss (nats) over the same pairs (or 0)
   at::Tensor pose;         // scalar: mean over the pose-usable pairs; 0 when options.pose is off
   GroundTruthInliers inliers;  // the pose's (inliers.usable: enough for a pose)
   at::Tensor supervised;   // (B, N) the matches the keypoint loss counts

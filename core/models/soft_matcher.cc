@@ -74,7 +74,7 @@ class ChunkedSoftArgmaxFn : public torch::autograd::Function<ChunkedSoftArgmaxFn
     ctx->saved_data["chunk"] = chunk;
     ctx->saved_data["need_src"] = src.requires_grad();
     ctx->saved_data["need_target"] = target.requires_grad();
-    return {q};
+    return {q, lse};
   }
 
   static variable_list backward(AutogradContext* ctx, variable_list grad_outputs) {
@@ -92,8 +92,12 @@ class ChunkedSoftArgmaxFn : public torch::autograd::Function<ChunkedSoftArgmaxFn
 
     at::Tensor g = grad_outputs[0];
     if (!g.defined()) g = at::zeros_like(q);
+    // d lse / d logit_j = p_j: the normaliser's gradient adds g_lse to every g . (c_j - q).
+    at::Tensor g_lse = grad_outputs.size() > 1 && grad_outputs[1].defined()
+                           ? grad_outputs[1]
+                           : at::zeros_like(lse);
     at::Tensor gu = g.select(-1, 0), gv = g.select(-1, 1);  // (B, N)
-    at::Tensor gq = (g * q).sum(-1);                         // g . q
+    at::Tensor gq = (g * q).sum(-1) - g_lse;                 // g . q - g_lse
     at::Tensor grad_src = need_src ? at::zeros_like(src) : at::Tensor();
     at::Tensor grad_target = need_target ? at::zeros_like(target) : at::Tensor();
     const double tau_c = tau / static_cast<double>(C);
@@ -102,7 +106,7 @@ class ChunkedSoftArgmaxFn : public torch::autograd::Function<ChunkedSoftArgmaxFn
       NormalisedChunk c = NormaliseChunk(target, s, len);
       at::Tensor p = at::bmm(src, c.y).mul_(tau_c).sub_(lse.unsqueeze(2)).exp_();  // (B, N, len)
       auto [u, v] = ChunkCoordinates(s, len, width, src.options());
-      // G = tau / C * p * (g . (c_j - q)) = dL / d(src . y)
+      // G = tau / C * p * (g . (c_j - q) + g_lse) = dL / d(src . y)
       at::Tensor gdot = gu.unsqueeze(2) * u + gv.unsqueeze(2) * v;
       gdot.sub_(gq.unsqueeze(2));
       at::Tensor G = p.mul_(gdot).mul_(tau_c);
@@ -169,6 +173,55 @@ StatusOr<at::Tensor> SoftArgmaxChunked(const at::Tensor& src_descriptors,
   });
 }
 
+StatusOr<SoftArgmax> SoftArgmaxWithNormaliser(const at::Tensor& src_descriptors,
+                                              const at::Tensor& target_descriptors,
+                                              double temperature, int64_t chunk_pixels) {
+  NOCTUA_RETURN_IF_ERROR(CheckMatcherInputs(src_descriptors, target_descriptors));
+  if (chunk_pixels > 0) {
+    return CatchTorchErrors("chunked soft arg-max", [&]() -> StatusOr<SoftArgmax> {
+      variable_list r = ChunkedSoftArgmaxFn::apply(src_descriptors, Flat(target_descriptors),
+                                                   target_descriptors.size(3), temperature,
+                                                   chunk_pixels);
+      return SoftArgmax{r[0], r[1]};
+    });
+  }
+  NOCTUA_ASSIGN_OR_RETURN(at::Tensor zncc, DenseZncc(src_descriptors, target_descriptors));
+  return CatchTorchErrors("soft arg-max", [&]() -> StatusOr<SoftArgmax> {
+    at::Tensor logits = zncc * temperature;
+    at::Tensor p = at::softmax(logits, 2);
+    at::Tensor coords = PixelCoordinates(target_descriptors.size(2), target_descriptors.size(3),
+                                         src_descriptors.options().requires_grad(false));
+    return SoftArgmax{at::matmul(p, coords), at::logsumexp(logits, 2)};
+  });
+}
+
+StatusOr<at::Tensor> MatchLogProbability(const at::Tensor& src, const at::Tensor& target,
+                                         const at::Tensor& log_normaliser,
+                                         const at::Tensor& points, double temperature) {
+  NOCTUA_RETURN_IF_ERROR(CheckMatcherInputs(src, target));
+  const int64_t B = src.size(0), N = src.size(1), C = src.size(2);
+  const int64_t H = target.size(2), W = target.size(3);
+  NOCTUA_RETURN_IF_ERROR(CheckShape(points, "match points", {B, N, 2}));
+  NOCTUA_RETURN_IF_ERROR(CheckShape(log_normaliser, "log normaliser", {B, N}));
+  return CatchTorchErrors("match log-probability", [&]() -> StatusOr<at::Tensor> {
+    at::Tensor p = points.detach().to(src.scalar_type());
+    at::Tensor u = p.select(-1, 0).clamp(0, W - 1), v = p.select(-1, 1).clamp(0, H - 1);
+    at::Tensor u0 = at::floor(u).clamp_max(W - 2), v0 = at::floor(v).clamp_max(H - 2);
+    at::Tensor a = u - u0, b = v - v0;  // in [0, 1]
+    at::Tensor base = (v0 * W + u0).to(at::kLong);                       // (B, N)
+    at::Tensor idx = at::stack({base, base + 1, base + W, base + W + 1}, -1);  // (B, N, 4)
+    at::Tensor bw = at::stack({(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b}, -1);
+    // The 4 target descriptors, normalised per pixel as the matcher normalises them.
+    at::Tensor flat = Flat(target);                                        // (B, C, M)
+    at::Tensor t = flat.gather(2, idx.reshape({B, 1, N * 4}).expand({B, C, N * 4}))
+                       .reshape({B, C, N, 4})
+                       .permute({0, 2, 3, 1});                             // (B, N, 4, C)
+    t = NormaliseDescriptors(t, -1, kNormEps);
+    at::Tensor logits = (src.unsqueeze(2) * t).sum(-1) * (temperature / static_cast<double>(C));
+    return at::logsumexp(logits + at::log(bw.clamp_min(1e-12)), -1) - log_normaliser;
+  });
+}
+
 StatusOr<SoftMatches> MatchDense(const at::Tensor& src_descriptors, const at::Tensor& src_scores,
                                  const at::Tensor& target_descriptors,
                                  const at::Tensor& target_scores, const MatcherOptions& options) {
@@ -178,15 +231,13 @@ StatusOr<SoftMatches> MatchDense(const at::Tensor& src_descriptors, const at::Te
   NOCTUA_RETURN_IF_ERROR(CheckShape(target_scores, "target scores",
                                     {B, 1, target_descriptors.size(2), target_descriptors.size(3)}));
   if (!(options.temperature > 0)) return InvalidArgumentError("matcher: temperature must be > 0");
-  StatusOr<at::Tensor> q =
-      options.chunk_pixels > 0
-          ? SoftArgmaxChunked(src_descriptors, target_descriptors, options.temperature,
-                              options.chunk_pixels)
-          : SoftArgmaxNaive(src_descriptors, target_descriptors, options.temperature);
-  if (!q.ok()) return q.status();
+  NOCTUA_ASSIGN_OR_RETURN(SoftArgmax q,
+                          SoftArgmaxWithNormaliser(src_descriptors, target_descriptors,
+                                                   options.temperature, options.chunk_pixels));
   return CatchTorchErrors("match dense", [&]() -> StatusOr<SoftMatches> {
     SoftMatches m;
-    m.target_points = *q;
+    m.target_points = q.points;
+    m.log_normaliser = q.log_normaliser;
     m.target_descriptors =
         NormaliseDescriptors(SampleBilinear(target_descriptors, m.target_points), -1, kNormEps);
     m.target_scores = SampleBilinear(target_scores, m.target_points).squeeze(-1);

@@ -41,12 +41,33 @@ StatusOr<at::Tensor> SoftArgmaxChunked(const at::Tensor& src_descriptors,
                                        const at::Tensor& target_descriptors, double temperature,
                                        int64_t chunk_pixels);
 
+// The soft arg-max with the log of its softmax's normaliser, log sum_j exp(tau ZNCC_ij)
+// (B, N), both differentiable: chunked when chunk_pixels > 0, naive otherwise.
+struct SoftArgmax {
+  at::Tensor points;          // (B, N, 2)
+  at::Tensor log_normaliser;  // (B, N)
+};
+StatusOr<SoftArgmax> SoftArgmaxWithNormaliser(const at::Tensor& src_descriptors,
+                                              const at::Tensor& target_descriptors,
+                                              double temperature, int64_t chunk_pixels);
+
+// log p_i(x_i): the log-probability the matcher's softmax gives to target point x_i (B, N, 2)
+// (u, v) for source keypoint i, interpolated bilinearly over the 4 pixels around x_i
+// (log sum_k b_k exp(tau ZNCC(i, k)) - log_normaliser_i), clamped into the image.
+// Differentiable in both descriptor tensors and the normaliser, not in `points`. Its negative
+// at the true correspondence is the matching loss (models.match_loss, pair_pipeline.h).
+StatusOr<at::Tensor> MatchLogProbability(const at::Tensor& src_descriptors,
+                                         const at::Tensor& target_descriptors,
+                                         const at::Tensor& log_normaliser,
+                                         const at::Tensor& points, double temperature);
+
 struct SoftMatches {
   at::Tensor target_points;        // (B, N, 2) soft arg-max (u, v) in the target image
   at::Tensor target_descriptors;   // (B, N, C) sampled there and normalised
   at::Tensor target_scores;        // (B, N) sampled there
   at::Tensor zncc;                 // (B, N) ZNCC(d_s, d_t_hat) in [-1, 1]
   at::Tensor weights;              // (B, N) 0.5 (zncc + 1) s_s s_t_hat
+  at::Tensor log_normaliser;       // (B, N) log sum_j exp(tau ZNCC_ij) (SoftArgmax)
 };
 
 // src_descriptors (B, N, C) normalised, src_scores (B, N), target_descriptors (B, C, H, W)

@@ -85,6 +85,8 @@ nlohmann::json SummaryJson(const PathErrorSummary& s) {
   return {{"pairs", s.pairs},       {"failed", s.failed},
           {"rms_dx", s.rms_dx},     {"rms_dy", s.rms_dy},
           {"rms_dtheta_deg", s.rms_dtheta_deg}, {"mean_inliers", s.mean_inliers},
+          {"median_abs_dx", s.median_abs_dx}, {"median_abs_dy", s.median_abs_dy},
+          {"median_abs_dtheta_deg", s.median_abs_dtheta_deg}, {"localized", s.localized},
           {"success_rate", s.success_rate}};
 }
 
@@ -212,10 +214,11 @@ StatusOr<std::string> TrainLocal(Method method, const NoctuaConfig& config_in,
                  config.train.batch_size);
 
     auto t_start = Clock::now(), t_report = t_start;
+    bool out_of_time = false;
     int64_t pairs_since = 0, steps_since = 0, step_at_start = step;
     std::map<std::string, double> sums;
     double total_sum = 0;
-    for (int64_t epoch = start_epoch; epoch < epochs && step < planned; ++epoch) {
+    for (int64_t epoch = start_epoch; epoch < epochs && step < planned && !out_of_time; ++epoch) {
       loader->StartEpoch(epoch);
       // A mid-epoch resume skips the batches already trained on (the order is seeded).
       for (int64_t skip = step - epoch * per_epoch; skip > 0; --skip) {
@@ -223,7 +226,7 @@ StatusOr<std::string> TrainLocal(Method method, const NoctuaConfig& config_in,
         if (!b) break;
       }
       const bool pose_on = epoch >= config.train.keypoint_only_epochs;
-      while (step < planned) {
+      while (step < planned && !out_of_time) {
         NOCTUA_ASSIGN_OR_RETURN(std::optional<PairBatch> batch, loader->Next());
         if (!batch) break;
         trainer->ZeroGrad();
@@ -234,13 +237,21 @@ StatusOr<std::string> TrainLocal(Method method, const NoctuaConfig& config_in,
         pairs_since += l.pairs;
         for (const auto& [k, v] : l.terms) sums[k] += v;
         total_sum += l.total;
-        nlohmann::json rec = {{"stage", stage}, {"epoch", epoch}, {"step", step},
-                              {"total", l.total}, {"usable_pairs", l.usable_pairs}};
+        const double elapsed = Seconds(t_start, Clock::now());
+        out_of_time = opt.max_seconds > 0 && elapsed >= opt.max_seconds;
+        nlohmann::json rec = {{"stage", stage},
+                              {"epoch", epoch},
+                              {"step", step},
+                              {"seconds", elapsed},
+                              {"total", l.total},
+                              {"usable_pairs", l.usable_pairs},
+                              {"inliers", l.mean_inliers},
+                              {"supervised", l.mean_supervised}};
         for (const auto& [k, v] : l.terms) rec[k] = v;
         log.Write(rec);
 
         const auto now = Clock::now();
-        if (Seconds(t_report, now) >= opt.log_every_s || step == planned) {
+        if (Seconds(t_report, now) >= opt.log_every_s || step == planned || out_of_time) {
           TrainProgress p;
           p.stage = stage;
           p.num_stages = info.num_stages;
@@ -271,10 +282,15 @@ StatusOr<std::string> TrainLocal(Method method, const NoctuaConfig& config_in,
           p.validation = true;
           p.validation_summary = v;
           if (progress) progress(p);
-          log.Write({{"stage", stage}, {"step", step}, {"validation", SummaryJson(v)}});
+          log.Write({{"stage", stage},
+                     {"step", step},
+                     {"seconds", Seconds(t_start, Clock::now())},
+                     {"validation", SummaryJson(v)}});
         }
       }
-      NOCTUA_RETURN_IF_ERROR(save(latest, stage, epoch + 1, step, *trainer));
+      // An epoch cut short by the time budget is not complete.
+      NOCTUA_RETURN_IF_ERROR(
+          save(latest, stage, out_of_time ? step / per_epoch : epoch + 1, step, *trainer));
       if (val_loader && opt.validate_every == 0) {
         NOCTUA_ASSIGN_OR_RETURN(PathErrorSummary v, Validate(bundle, *val_loader, config, mount));
         TrainProgress p;
@@ -284,9 +300,16 @@ StatusOr<std::string> TrainLocal(Method method, const NoctuaConfig& config_in,
         p.validation = true;
         p.validation_summary = v;
         if (progress) progress(p);
-        log.Write({{"stage", stage}, {"epoch", epoch}, {"step", step},
+        log.Write({{"stage", stage},
+                   {"epoch", epoch},
+                   {"step", step},
+                   {"seconds", Seconds(t_start, Clock::now())},
                    {"validation", SummaryJson(v)}});
       }
+    }
+    if (out_of_time) {
+      spdlog::info("{} stage {}/{}: time budget of {} s spent after {} steps", info.name,
+                   stage + 1, info.num_stages, opt.max_seconds, step);
     }
     if (stage + 1 < info.num_stages) {
       // The next stage starts from this one's networks, with a fresh optimiser.

@@ -6,7 +6,8 @@
 // Files written to out_dir:
 //   checkpoint-latest.ckpt       rewritten every checkpoint_every steps and at epoch ends
 //   <method>.ckpt                the final model (what eval / localize / the localizer load)
-//   train_log.jsonl              one JSON object per logged step and per validation
+//   train_log.jsonl              one JSON object per logged step and per validation, each with
+//                                the stage's elapsed seconds
 // Thread-safety: one call at a time per out_dir.
 #ifndef NOCTUA_CORE_TRAIN_LOCAL_TRAINER_H_
 #define NOCTUA_CORE_TRAIN_LOCAL_TRAINER_H_
@@ -32,6 +33,10 @@ struct LocalTrainOptions {
   std::string pretrained_featnet;
   std::string device = "cpu";
   int64_t max_steps = 0;           // per stage; 0: train.epochs full epochs
+  // Per stage: the stage ends after the step that passes this many seconds (its final or
+  // stage checkpoint is written as at a planned end); 0: no budget. Time-bounded runs (a GPU
+  // lease) end with a usable model instead of being killed.
+  double max_seconds = 0;
   int64_t checkpoint_every = 100;  // optimiser steps between checkpoints
   int64_t validate_every = 0;      // steps between validations; 0: at each epoch end only
   int validation_pairs = 16;       // held out from the end of the train split; 0: none

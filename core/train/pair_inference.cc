@@ -5,7 +5,9 @@
 #include <opencv2/core.hpp>
 #include <torch/csrc/autograd/grad_mode.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 
 #include "core/features/classical_localizer.h"
 #include "core/models/autocast.h"
@@ -43,6 +45,7 @@ StatusOr<std::vector<PairInference>> InferSurf(const PairForward& f, const PairI
     p.T_target_source = r.T_target_source;
     p.inliers = r.num_inliers;
     p.candidates = r.num_matches;
+    p.translation_sigma = r.translation_sigma;
     p.source_points = std::move(r.source_points);
     p.target_points = std::move(r.target_points);
     p.inlier_mask = std::move(r.inlier_mask);
@@ -154,6 +157,7 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
     if (rs[i].ok()) p.T_target_source = RelativePose(rs[i].T);
     p.inliers = rs[i].num_inliers;
     p.candidates = rs[i].num_candidates;
+    p.translation_sigma = rs[i].translation_sigma;
     p.inlier_mask = std::move(rs[i].inlier_mask);
     const int64_t idx = static_cast<int64_t>(i);
     for (int64_t j = 0; j < sk.size(1); ++j) {
@@ -161,6 +165,26 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
       p.target_points.emplace_back(b[idx][j][0], b[idx][j][1]);
     }
     out.push_back(std::move(p));
+  }
+  return out;
+}
+
+std::vector<double> TrueMatchErrors(const PairInference& r, const at::Tensor& source_disparity,
+                                    const SE3& T_ts, const StereoCamera& camera) {
+  std::vector<double> out;
+  const at::Tensor d = source_disparity.to(at::kCPU, at::kFloat).contiguous();
+  if (d.dim() != 2) return out;
+  auto da = d.accessor<float, 2>();
+  const int64_t H = d.size(0), W = d.size(1);
+  for (size_t j = 0; j < r.source_points.size() && j < r.target_points.size(); ++j) {
+    const Eigen::Vector2d& s = r.source_points[j];
+    const int64_t u = std::clamp<int64_t>(std::lround(s.x()), 0, W - 1);
+    const int64_t v = std::clamp<int64_t>(std::lround(s.y()), 0, H - 1);
+    const double disp = da[v][u];
+    if (!camera.IsValidDisparity(disp)) continue;
+    const Eigen::Vector3d p = T_ts * camera.BackProject(s.x(), s.y(), disp);
+    if (!(p.z() > 0)) continue;
+    out.push_back((camera.Project(p).head<2>() - r.target_points[j]).norm());
   }
   return out;
 }

@@ -13,6 +13,7 @@
 #include "core/config/config.h"
 #include "core/geometry/frames.h"
 #include "core/geometry/ransac.h"
+#include "core/geometry/stereo_camera.h"
 #include "core/train/model_bundle.h"
 
 namespace noctua {
@@ -22,6 +23,7 @@ struct PairInference {
   RelativePose T_target_source;  // identity unless localized
   int inliers = 0;
   int candidates = 0;
+  double translation_sigma = 0;  // metres (RansacResult); 0 when not computed
   std::vector<Eigen::Vector2d> source_points, target_points;  // matched pixels
   std::vector<uint8_t> inlier_mask;
   bool localized() const { return outcome == RansacOutcome::kSuccess; }
@@ -65,6 +67,14 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
                                                 const NoctuaConfig& config,
                                                 const RansacOptions& ransac,
                                                 InferTimings* timings = nullptr);
+
+// How far each match of `pair` lands from the truth, in target pixels: for each source point
+// whose disparity (nearest pixel of `source_disparity`, (H, W)) is valid for `camera`, the
+// distance between its matched target pixel and the projection of T_ts p_s. Points whose
+// true position is behind the target camera are skipped. A diagnostic of the matcher that
+// needs no RANSAC: learning_curve and the learning tests follow it.
+std::vector<double> TrueMatchErrors(const PairInference& pair, const at::Tensor& source_disparity,
+                                    const SE3& T_ts, const StereoCamera& camera);
 
 }  // namespace noctua
 

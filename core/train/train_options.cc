@@ -21,6 +21,9 @@ void LossWeights::VisitFields(FieldVisitor& v) {
   v.Field("keypoint", keypoint, "lambda_4, keypoint loss");
   v.Field("rotation", rotation, "lambda of the rotation term inside the pose loss");
   v.Field("surf", surf, "transnet-surf: weight of the dense SURF L1 loss");
+  v.Field("match", match,
+          "matching loss (-log p of the true correspondence; not in the paper; 0: off), "
+          "wherever the keypoint loss is");
 }
 
 Status TrainOptions::Validate() const {
@@ -30,6 +33,7 @@ Status TrainOptions::Validate() const {
   NOCTUA_RETURN_IF_ERROR(NonNegative("train.weights.keypoint", weights.keypoint));
   NOCTUA_RETURN_IF_ERROR(NonNegative("train.weights.rotation", weights.rotation));
   NOCTUA_RETURN_IF_ERROR(NonNegative("train.weights.surf", weights.surf));
+  NOCTUA_RETURN_IF_ERROR(NonNegative("train.weights.match", weights.match));
   if (!std::isfinite(learning_rate) || learning_rate <= 0) {
     return InvalidArgumentError("train.learning_rate: must be finite and > 0");
   }

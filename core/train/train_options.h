@@ -19,6 +19,9 @@ struct LossWeights {
   double keypoint = 2.0;   // lambda_4
   double rotation = 10.0;  // lambda inside the pose loss, on |C C_hat^T - 1|^2
   double surf = 1.0;       // transnet-surf: the dense SURF L1 term (Porav et al.; no paper value)
+  // The matching loss (-log p of the true correspondence; pair_pipeline.h): not in the paper;
+  // 0 trains with the paper's losses only. Counted wherever the keypoint loss is.
+  double match = 0.0;
   void VisitFields(FieldVisitor& v);
 };
 
@@ -34,7 +37,11 @@ struct TrainOptions {
   // models.keypoint_supervision "visible": a true correspondence counts as unoccluded where
   // the target's disparity there is within this many pixels of the true point's.
   double visibility_tolerance = 1.0;
-  double match_temperature = 100.0;  // tau of the soft matcher (public: 1 / 0.01)
+  // tau of the soft matcher. The public code's 100 (1 / 0.01) suits ImageNet descriptors; with
+  // Noctua's (models.descriptor_norm "image", trained from scratch) the true match's ZNCC
+  // trails the best by ~0.15 at first, e^-15 of the mass at 100: its gradient vanishes and
+  // training crawls. 30 learns about twice as fast (docs/training.md, "Learning").
+  double match_temperature = 30.0;
   // "float32", or "bf16": bf16 autocast for the networks' convolutions on CUDA (heads,
   // matching, geometry, SVD and loss reductions stay float32; core/models/autocast.h).
   std::string precision = "float32";

@@ -162,6 +162,10 @@ StatusOr<StepLosses> StageTrainer::ForwardBackward(const PairBatch& batch, bool 
       if (L.keypoint) {
         total = total + w.keypoint * fl.keypoint;
         out.terms["keypoint"] = fl.keypoint.item<double>();
+        if (w.match > 0) {
+          total = total + w.match * fl.match;
+          out.terms["match"] = fl.match.item<double>();
+        }
       }
       if (fo.pose) {
         total = total + w.pose * fl.pose;

@@ -421,6 +421,7 @@ void EncodeLocalizeResponse(const LocalizationResult& result, const StageTimings
   msg->set_inliers(result.inliers);
   msg->set_candidates(result.candidates);
   msg->set_inlier_ratio(result.inlier_ratio());
+  msg->set_translation_sigma(result.translation_sigma);
   ToProto(timings, queue_ms, msg->mutable_timings());
   msg->set_method(result.method);
   msg->set_model_version(result.model_version);
@@ -445,6 +446,7 @@ StatusOr<LocalizationResult> DecodeLocalizeResponse(const v1::LocalizePairRespon
   NOCTUA_ASSIGN_OR_RETURN(SE3 T, FromProto(msg.t_target_source(), "T_target_source"));
   r.T_target_source = RelativePose(T);
   r.inliers = msg.inliers();
+  r.translation_sigma = msg.translation_sigma();
   r.candidates = msg.candidates();
   if (r.inliers < 0 || r.candidates < 0 || r.inliers > r.candidates) {
     return InvalidArgumentError(fmt::format("inliers: {} of {} candidates is not a count",

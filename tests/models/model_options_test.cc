@@ -13,7 +13,11 @@ TEST(ModelOptionsTest, DefaultsAreValidAndParse) {
   EXPECT_EQ(o.TransNetOutputMode(), TransNetOutput::kSigmoid);
   EXPECT_EQ(o.FeatNetScore(), ScoreActivation::kSigmoid);
   EXPECT_EQ(o.Reduction(), LossReduction::kMean);
-  EXPECT_EQ(o.Outliers(), OutlierCheck::kPlanar);
+  EXPECT_EQ(o.Outliers(), OutlierCheck::kStereo);
+  EXPECT_EQ(o.KeypointError(), KeypointLoss::kReprojection);
+  EXPECT_EQ(o.KeypointMatches(), KeypointSupervision::kVisible);
+  EXPECT_EQ(o.Descriptors(), DescriptorNorm::kImage);
+  EXPECT_EQ(o.DecoderNormalisation(), DecoderNorm::kInstance);
   EXPECT_EQ(o.style_power, 1);
   EXPECT_TRUE(o.vgg.weights.empty());
 }
@@ -33,6 +37,18 @@ TEST(ModelOptionsTest, BadValuesNameTheField) {
   o = ModelOptions();
   o.matcher_chunk_pixels = -1;
   EXPECT_FALSE(o.Validate().ok());
+  for (auto [field, value] : {std::pair<std::string, std::string>{"keypoint_loss", "2d"},
+                              {"keypoint_supervision", "all"},
+                              {"descriptor_norm", "l2"},
+                              {"decoder_norm", "layer"}}) {
+    o = ModelOptions();
+    if (field == "keypoint_loss") o.keypoint_loss = value;
+    if (field == "keypoint_supervision") o.keypoint_supervision = value;
+    if (field == "descriptor_norm") o.descriptor_norm = value;
+    if (field == "decoder_norm") o.decoder_norm = value;
+    Status bad = o.Validate();
+    EXPECT_NE(bad.message().find("models." + field), std::string::npos) << bad;
+  }
 }
 
 TEST(ModelOptionsTest, ConfigTreeHoldsTheModelsSection) {

@@ -104,6 +104,16 @@ TEST(PairPipelineTest, RecoversAKnownShiftAndPoseExactly) {
   fo.inliers.tolerance = 1.5;
   lw = ComputeFeatureLosses(*m, Tw, CameraMounting::InTheDark().T_sv(), cam.calibration(), fo);
   ASSERT_TRUE(lw.ok());
+  EXPECT_EQ(lw->inliers.num_inliers[0].item<int64_t>(), 0);
+  EXPECT_FALSE(lw->inliers.usable[0].item<bool>());  // no pose from this pair
+  // The keypoint loss still supervises every visible match (Huber beyond 1.5 px:
+  // 2 * 1.5 * 2 - 1.5^2 = 3.75 per match, over 2 coordinates).
+  EXPECT_EQ(lw->num_usable, 1);
+  EXPECT_EQ(lw->supervised.sum().item<int64_t>(), 12);
+  EXPECT_NEAR(lw->keypoint.item<double>(), 3.75 / 2, 1e-3);
+  fo.supervision = KeypointSupervision::kInliers;  // the paper's: nothing left to learn from
+  lw = ComputeFeatureLosses(*m, Tw, CameraMounting::InTheDark().T_sv(), cam.calibration(), fo);
+  ASSERT_TRUE(lw.ok());
   EXPECT_EQ(lw->num_usable, 0);
 
   RansacOptions ro;

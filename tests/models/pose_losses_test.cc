@@ -37,10 +37,11 @@ TEST(PoseLossesTest, GroundTruthInliersMatchHandErrorsForEveryCheck) {
   valid[0][3] = false;
   StereoCalibration calib;
   const Eigen::Matrix3d R_vs = T_sv.rotation().transpose();
-  for (OutlierCheck check : {OutlierCheck::kPlanar, OutlierCheck::k3d, OutlierCheck::k2d}) {
+  for (OutlierCheck check : {OutlierCheck::kStereo, OutlierCheck::kPlanar, OutlierCheck::k3d,
+                             OutlierCheck::k2d}) {
     GroundTruthInlierOptions o;
     o.check = check;
-    o.tolerance = check == OutlierCheck::k2d ? 50.0 : 2.5;
+    o.tolerance = check == OutlierCheck::k2d ? 50.0 : check == OutlierCheck::kStereo ? 60.0 : 2.5;
     StatusOr<GroundTruthInliers> r =
         FindGroundTruthInliers(src, tgt, valid, Batch({T}), T_sv, calib, o);
     ASSERT_TRUE(r.ok()) << r.status();
@@ -52,6 +53,9 @@ TEST(PoseLossesTest, GroundTruthInliersMatchHandErrorsForEveryCheck) {
         err = (R_vs * (gt - q)).head<2>().norm();
       } else if (check == OutlierCheck::k3d) {
         err = (gt - q).norm();
+      } else if (check == OutlierCheck::kStereo) {
+        const StereoCamera cam = *StereoCamera::Create(calib);
+        err = (cam.Project(gt) - cam.Project(q)).norm();  // (u, v, d)
       } else {
         const StereoCamera cam = *StereoCamera::Create(calib);
         err = (cam.Project(gt).head<2>() - cam.Project(q).head<2>()).norm();
@@ -151,6 +155,71 @@ TEST(PoseLossesTest, EstimateRecoversTheTruthAndSkipsUnusablePairs) {
   // No usable pair: a zero loss.
   at::Tensor none = at::zeros({3}, at::TensorOptions().dtype(at::kBool));
   EXPECT_EQ(MeanOverUsable(*l, none).item<double>(), 0.0);
+}
+
+
+// The pixel keypoint loss against StereoCamera::Project, squared below the Huber corner and
+// linear (2 c e - c^2) above it; with the corner at 0 it is the plain mean square.
+TEST(PoseLossesTest, ReprojectionKeypointLossWithHuberMatchesHandValues) {
+  const StereoCamera cam = *StereoCamera::Create(StereoCalibration{});
+  const SE3 T = Pose(0.1, 0.0, -0.8, 0.0, 0.02, 0.0);
+  at::Tensor src = testing::Rand({1, 6, 3}, 7, -4, 4, at::kDouble);
+  src.select(-1, 2).add_(12);
+  at::Tensor tgt = TransformPoints(Batch({T}), src);
+  // Move target points sideways by known pixel amounts at their own depth.
+  const double shift_px[6] = {0.5, 1.0, 2.0, 4.0, 10.0, 40.0};
+  for (int i = 0; i < 6; ++i) {
+    const double z = tgt[0][i][2].item<double>();
+    tgt[0][i][0] += shift_px[i] * z / cam.calibration().fu;
+  }
+  at::Tensor all = at::ones({1, 6}, at::TensorOptions().dtype(at::kBool));
+  const double c = 3.0;
+  double plain = 0, huber = 0;
+  for (double e : shift_px) {
+    plain += e * e;
+    huber += e <= c ? e * e : 2 * c * e - c * c;
+  }
+  StatusOr<at::Tensor> a = KeypointLossPerPair(src, tgt, Batch({T}), all, LossReduction::kMean,
+                                               KeypointLoss::kReprojection, cam.calibration());
+  StatusOr<at::Tensor> b = KeypointLossPerPair(src, tgt, Batch({T}), all, LossReduction::kSum,
+                                               KeypointLoss::kReprojection, cam.calibration(), c);
+  ASSERT_TRUE(a.ok() && b.ok()) << a.status() << b.status();
+  EXPECT_NEAR((*a)[0].item<double>(), plain / 12.0, 1e-6);
+  EXPECT_NEAR((*b)[0].item<double>(), huber, 1e-6);
+  // The gradient of the Huber part is bounded: d/du of 2 c e is 2 c for the 40 px match.
+  at::Tensor t = tgt.clone().requires_grad_(true);
+  at::Tensor l = *KeypointLossPerPair(src, t, Batch({T}), all, LossReduction::kSum,
+                                      KeypointLoss::kReprojection, cam.calibration(), c);
+  l.sum().backward();
+  const double du_dx = cam.calibration().fu / tgt[0][5][2].item<double>();
+  EXPECT_NEAR(t.grad()[0][5][0].item<double>(), 2 * c * du_dx, 1e-6);
+}
+
+// A visible match: the source has depth, the true point lands inside the target image in
+// front of the camera, and the target's disparity there agrees with it.
+TEST(PoseLossesTest, VisibleMatchesNeedAnUnoccludedTrueCorrespondenceInTheImage) {
+  StereoCalibration c;
+  c.fu = c.fv = 100;
+  c.cu = 31.5;
+  c.cv = 23.5;
+  c.baseline = 0.5;
+  const SE3 T = Pose(0.0, 0.0, -1.0, 0.0, 0.0, 0.0);  // 1 m forward
+  // Five source points, 10 m ahead (5 px of disparity after the motion: 50 / 9 = 5.56).
+  at::Tensor src = at::tensor({0.0, 0.0, 10.0, 1.0, 0.5, 10.0, -2.0, 0.0, 10.0, 0.0, 0.0, 10.0,
+                               40.0, 0.0, 10.0}, at::kDouble)
+                       .view({1, 5, 3});
+  at::Tensor valid = at::ones({1, 5}, at::TensorOptions().dtype(at::kBool));
+  valid[0][3] = false;  // no source depth
+  at::Tensor disp = at::full({1, 48, 64}, 50.0 / 9.0, at::kDouble);
+  // Point 1 projects to (u, v) = (31.5 + 100 / 9, 23.5 + 50 / 9) = (42.6, 29.1): occlude it.
+  disp[0][29][43] = 12.0;
+  StatusOr<at::Tensor> v = FindVisibleMatches(src, valid, Batch({T}), disp, c, 1.0);
+  ASSERT_TRUE(v.ok()) << v.status();
+  EXPECT_TRUE((*v)[0][0].item<bool>());   // visible
+  EXPECT_FALSE((*v)[0][1].item<bool>());  // hidden behind something nearer
+  EXPECT_TRUE((*v)[0][2].item<bool>());
+  EXPECT_FALSE((*v)[0][3].item<bool>());  // no depth at the source
+  EXPECT_FALSE((*v)[0][4].item<bool>());  // outside the target image (u = 476)
 }
 
 }  // namespace

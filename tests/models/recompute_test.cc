@@ -130,11 +130,16 @@ TEST(RecomputeTest, RerunsOnceInBackward) {
 }
 
 // FeatNet with every recomputation on against a copy of the same weights without: the same
-// outputs and the same gradients of a loss over every head, at 32 x 32.
-TEST(RecomputeTest, FeatNetMatchesTheUnrecomputedNetwork) {
+// outputs and the same gradients of a loss over every head, at 32 x 32; with batch-norm
+// decoders, also the same running statistics (a recomputed forward must not update them twice).
+class RecomputeFeatNetTest : public ::testing::TestWithParam<DecoderNorm> {};
+
+TEST_P(RecomputeFeatNetTest, MatchesTheUnrecomputedNetwork) {
   at::manual_seed(7);
-  FeatNet plain(ScoreActivation::kSigmoid);
-  FeatNet rec(ScoreActivation::kSigmoid);
+  FeatNetOptions options;
+  options.decoder_norm = GetParam();
+  FeatNet plain(options);
+  FeatNet rec(options);
   {
     torch::NoGradGuard g;
     auto a = plain->parameters(), b = rec->parameters();
@@ -175,7 +180,14 @@ TEST(RecomputeTest, FeatNetMatchesTheUnrecomputedNetwork) {
     EXPECT_LE(MaxAbsDiff(item.value().to(at::kDouble), bb[item.key()].to(at::kDouble)), 1e-6)
         << item.key();
   }
+  if (GetParam() == DecoderNorm::kBatch) EXPECT_GT(ba.size(), 20u);
 }
+
+INSTANTIATE_TEST_SUITE_P(DecoderNorms, RecomputeFeatNetTest,
+                         ::testing::Values(DecoderNorm::kInstance, DecoderNorm::kBatch),
+                         [](const ::testing::TestParamInfo<DecoderNorm>& p) {
+                           return std::string(DecoderNormName(p.param));
+                         });
 
 }  // namespace
 }  // namespace noctua

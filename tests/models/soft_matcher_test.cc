@@ -154,5 +154,56 @@ TEST(SoftMatcherTest, MatchWeightsAndTargetSamplesFollowTheirDefinitions) {
   EXPECT_FALSE(MatchDense(src, ss.narrow(1, 0, 2), tgt, ts, o).ok());
 }
 
+
+// The normaliser (log sum exp of the logits) of the chunked matcher equals the naive one in
+// value and in its gradient, alone and mixed with the soft arg-max's.
+TEST(SoftMatcherTest, ChunkedNormaliserEqualsNaiveInValuesAndGradients) {
+  const int B = 2, N = 4, C = 12, H = 5, W = 7;
+  at::Tensor src0 = NormaliseDescriptors(testing::Randn({B, N, C}, 14, at::kDouble), -1);
+  at::Tensor tgt0 = testing::Randn({B, C, H, W}, 15, at::kDouble);
+  at::Tensor probe = testing::Randn({B, N, 2}, 16, at::kDouble);
+  at::Tensor probe_l = testing::Randn({B, N}, 17, at::kDouble);
+  auto run = [&](int64_t chunk, at::Tensor* gs, at::Tensor* gt) {
+    at::Tensor s = src0.clone().set_requires_grad(true), t = tgt0.clone().set_requires_grad(true);
+    StatusOr<SoftArgmax> r = SoftArgmaxWithNormaliser(s, t, 5.0, chunk);
+    EXPECT_TRUE(r.ok()) << r.status();
+    ((r->points * probe).sum() + (r->log_normaliser * probe_l).sum()).backward();
+    *gs = s.grad();
+    *gt = t.grad();
+    return *r;
+  };
+  at::Tensor gs0, gt0, gs1, gt1;
+  SoftArgmax naive = run(0, &gs0, &gt0);
+  SoftArgmax chunked = run(6, &gs1, &gt1);
+  // The naive normaliser against an explicit sum over the pixels.
+  at::Tensor z = *DenseZncc(src0, tgt0);
+  EXPECT_LE(testing::MaxAbsDiff(naive.log_normaliser, (z * 5.0).exp().sum(2).log()), 1e-10);
+  EXPECT_LE(testing::MaxAbsDiff(naive.log_normaliser, chunked.log_normaliser), 1e-10);
+  EXPECT_LE(testing::MaxAbsDiff(naive.points, chunked.points), 1e-10);
+  EXPECT_LE(testing::MaxAbsDiff(gs0, gs1), 1e-10);
+  EXPECT_LE(testing::MaxAbsDiff(gt0, gt1), 1e-10);
+}
+
+// At a pixel centre the log-probability is log softmax there; between pixels, the log of the
+// bilinear mix of the 4 probabilities around the point (computed from the dense ZNCC here).
+TEST(SoftMatcherTest, MatchLogProbabilityIsTheSoftmaxAtThePoint) {
+  const int B = 1, N = 3, C = 10, H = 4, W = 6;
+  const double tau = 4.0;
+  at::Tensor src = NormaliseDescriptors(testing::Randn({B, N, C}, 21, at::kDouble), -1);
+  at::Tensor tgt = testing::Randn({B, C, H, W}, 22, at::kDouble);
+  at::Tensor p = at::softmax(*DenseZncc(src, tgt) * tau, 2);  // (1, 3, 24)
+  StatusOr<SoftArgmax> r = SoftArgmaxWithNormaliser(src, tgt, tau, 0);
+  ASSERT_TRUE(r.ok());
+  at::Tensor pts = at::tensor({2.0, 1.0, 3.25, 2.5, 5.0, 3.0}, at::kDouble).view({1, 3, 2});
+  StatusOr<at::Tensor> lp = MatchLogProbability(src, tgt, r->log_normaliser, pts, tau);
+  ASSERT_TRUE(lp.ok()) << lp.status();
+  auto P = [&](int i, int u, int v) { return p[0][i][v * W + u].item<double>(); };
+  EXPECT_NEAR((*lp)[0][0].item<double>(), std::log(P(0, 2, 1)), 1e-10);
+  const double mix = 0.75 * 0.5 * P(1, 3, 2) + 0.25 * 0.5 * P(1, 4, 2) + 0.75 * 0.5 * P(1, 3, 3) +
+                     0.25 * 0.5 * P(1, 4, 3);
+  EXPECT_NEAR((*lp)[0][1].item<double>(), std::log(mix), 1e-10);
+  EXPECT_NEAR((*lp)[0][2].item<double>(), std::log(P(2, 5, 3)), 1e-10);  // the last corner
+}
+
 }  // namespace
 }  // namespace noctua

@@ -21,8 +21,9 @@ namespace {
 
 TinyDataset Make(const TinyDatasetOptions& o) {
   TinyDataset d;
-  d.root = fmt::format("{}/noctua_tiny_{}_{}x{}_{}r{}f_s{}", ::testing::TempDir(), ::getpid(),
-                       o.width, o.height, o.runs, o.frames, o.seed);
+  d.root = fmt::format("{}/noctua_tiny_{}_{}x{}_{}r{}f_s{}_h{}_d{}", ::testing::TempDir(),
+                       ::getpid(), o.width, o.height, o.runs, o.frames, o.seed,
+                       static_cast<int>(o.first_repeat_hour * 10), o.num_disparities);
   d.manifest = d.root + "/manifest.txt";
   NoctuaConfig& c = d.config;
   c.synth.runs = o.runs;
@@ -32,15 +33,15 @@ TinyDataset Make(const TinyDatasetOptions& o) {
   c.synth.seed = o.seed;
   c.synth.threads = 2;
   c.synth.write_depth = false;
-  // Night repeats: the teach run at noon, repeats from 22:00 hourly.
-  c.synth.schedule.first_repeat_hour = 22.0;
+  // The teach run at noon, repeats from first_repeat_hour (night by default) hourly.
+  c.synth.schedule.first_repeat_hour = o.first_repeat_hour;
   c.data.pairs.train_pairs = o.train_pairs;
   c.data.pairs.test_pairs = o.test_pairs;
   c.data.pairs.seed = o.seed;
   for (int r = 1; r < o.runs; ++r) c.data.pairs.query_runs.push_back(r);
   c.data.pairs.test_runs = {o.runs - 1};
   // SGBM needs num_disparities columns of margin: 48 (the public value) leaves 16 of 64.
-  c.data.sgbm.num_disparities = 16;
+  c.data.sgbm.num_disparities = o.num_disparities;
   c.data.loader.workers = 1;
   c.data.loader.prefetch_batches = 2;
   c.camera.calibration = c.camera.calibration.Scaled(o.width / 512.0, o.height / 384.0);
@@ -69,11 +70,12 @@ TinyDataset Make(const TinyDatasetOptions& o) {
 
 const TinyDataset& GetTinyDataset(const TinyDatasetOptions& o) {
   static std::mutex mu;
-  static std::map<std::tuple<int, int, int, int, int, int, int64_t>, std::unique_ptr<TinyDataset>>
+  static std::map<std::tuple<int, int, int, int, int, int, int64_t, double, int>,
+                  std::unique_ptr<TinyDataset>>
       cache;
   std::lock_guard<std::mutex> lock(mu);
   auto key = std::make_tuple(o.width, o.height, o.runs, o.frames, o.train_pairs, o.test_pairs,
-                             o.seed);
+                             o.seed, o.first_repeat_hour, o.num_disparities);
   auto& slot = cache[key];
   if (!slot) slot = std::make_unique<TinyDataset>(Make(o));
   return *slot;

@@ -25,6 +25,8 @@ struct TinyDatasetOptions {
   int train_pairs = 24;
   int test_pairs = 8;
   int64_t seed = 7;
+  double first_repeat_hour = 22.0;  // the repeats (the teach run is at noon), hourly
+  int num_disparities = 16;         // SGBM's range: 16 leaves 48 of 64 columns at 64 x 48
 };
 
 // Renders (once per process and option set) and returns the dataset. Aborts the test on error.

@@ -164,9 +164,19 @@ TEST(TrainingModesTest, BundleRoundTripsThroughACheckpointBitForBit) {
 // seeded FeatNet trained for a few dozen steps on 12 training pairs lowers the pose loss (the
 // SVD pose error against the ground truth) of 8 held-out pairs it never trained on (the
 // tail of the train split, as the local harness validates) well below its initialisation's.
+//
+// This runs the paper's option set (3D keypoint loss over the inliers, planar outlier check,
+// batch-norm decoders, descriptors normalised per descriptor only), which the defaults have
+// since replaced (docs/training.md, "Learning"): a regression test that the named options
+// still train. tests/train/learning_test.cc tests the defaults at a size where stereo works.
 TEST(TrainingModesTest, ShortSeededFeatNetTrainingLowersHeldOutPoseError) {
   Fixture f = Load();
   f.config.train.learning_rate = 1e-3;
+  f.config.models.keypoint_loss = "3d";
+  f.config.models.keypoint_supervision = "inliers";
+  f.config.models.outlier_check = "planar";
+  f.config.models.descriptor_norm = "none";
+  f.config.models.decoder_norm = "batch";
   f.config.train.outlier_tolerance = 1000.0;  // see above: 12 keypoints at 64 x 48
   f.config.train.min_inliers = 3;
   LoaderOptions lo = f.config.data.loader;

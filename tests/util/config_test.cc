@@ -30,7 +30,7 @@ TEST(ConfigTest, DefaultsAreThePapersValues) {
   EXPECT_EQ(c.ransac.sample_size, 6);
   EXPECT_EQ(c.ransac.inlier_threshold, 4.0);
   EXPECT_EQ(c.ransac.early_exit_ratio, 0.6);
-  EXPECT_EQ(c.train.match_temperature, 100.0);
+  EXPECT_EQ(c.train.match_temperature, 30.0);
 }
 
 TEST(ConfigTest, ParsesAndValidatesNamingTheField) {

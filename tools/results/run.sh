@@ -3,7 +3,7 @@
 #
 #   tools/results/run.sh --scale smoke|small|gpu --out DIR [--device cpu|cuda:0]
 #       [--phases data,train,eval,figures,report] [--jobs N] [--steps S] [--deadline-s T]
-#       [--only METHOD,...] [--eval-pairs N]
+#       [--only METHOD,...] [--eval-pairs N] [--train-seconds S]
 #
 # World A (seed 11) supplies the training pairs and its own held-out test runs; world B
 # (seed 29, procedural textures only, LED street lamps, other densities and sky) is never
@@ -12,7 +12,9 @@
 #   smoke  64 x 48, a few steps per method: the pipeline check CI runs (a few minutes)
 #   small  128 x 96, 3,000 training pairs, 160 steps of batch 2 per trained stage, the first
 #          120 of 240 test pairs per world evaluated (about 2 hours on 2 cores)
-#   gpu    256 x 192, 20,000 training pairs, 4,000 test pairs, 300 steps of batch 4 per stage
+#   gpu    256 x 192, 20,000 training pairs, the first 400 of 4,000 (A) and 1,000 (B) test
+#          pairs evaluated, batch 4; each trained stage runs for --train-seconds (a GPU lease's
+#          share; default 300 s) rather than a step count
 # Phases skip what is already done (a finished checkpoint, an evaluation's JSON) and a
 # training continues from its latest checkpoint, so an interrupted run picks up where it
 # stopped. --deadline-s stops everything T seconds after the start (trainings resume later).
@@ -20,11 +22,13 @@
 # --only restricts training and evaluation to the listed methods (to run phases side by side).
 # --eval-pairs N evaluates the first N test pairs of each world (the manifest's order is
 # random), for a scale whose full test split does not fit the time at hand.
+# --train-seconds S gives every trained stage a wall-clock budget (noctua train --max-seconds):
+# it ends after the step that passes S and writes its checkpoint (0: steps only).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 bin="${NOCTUA_BIN:-$root/build/bin}"
 scale="" out="" device=cpu phases="data,train,eval,figures,report" jobs=1 steps="" deadline=0
-only="" eval_pairs=""
+only="" eval_pairs="" train_seconds=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --scale) scale="$2"; shift 2 ;;
@@ -36,6 +40,7 @@ while [ $# -gt 0 ]; do
     --deadline-s) deadline="$2"; shift 2 ;;
     --only) only="$2"; shift 2 ;;
     --eval-pairs) eval_pairs="$2"; shift 2 ;;
+    --train-seconds) train_seconds="$2"; shift 2 ;;
     -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
     *) echo "results: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
@@ -52,6 +57,7 @@ t0=$(date +%s)
 a_runs=18 a_first=17.0 a_step=0.75 a_test="2,4,6,11,16"
 b_runs=9 b_first=17.333 b_step=1.5
 photos=true val_pairs=16 ckpt_every=50 loader_workers=2 train_extra="" def_eval_pairs=0
+def_train_seconds=0 validate_every=0
 case "$scale" in
   smoke) w=64 h=48 a_runs=8 a_first=17.0 a_step=1.75 a_test="1,2,4" a_frames=40 b_runs=4 b_frames=30
          train_pairs=48 test_pairs=16 b_test_pairs=8 batch=2 lr=1e-4 def_steps=2 val_pairs=4
@@ -60,11 +66,13 @@ case "$scale" in
          train_extra=', "outlier_tolerance": 1000.0, "min_inliers": 3' ;;
   small) w=128 h=96 a_frames=250 b_frames=150 train_pairs=3000 test_pairs=240 b_test_pairs=240
          batch=2 lr=1e-4 def_steps=160 def_eval_pairs=120 ;;
-  gpu)   w=256 h=192 a_frames=600 b_frames=300 train_pairs=20000 test_pairs=4000 b_test_pairs=1000
-         batch=4 lr=1e-4 def_steps=300 ckpt_every=100 loader_workers=3 ;;
+  gpu)   w=256 h=192 a_frames=300 b_frames=150 train_pairs=20000 test_pairs=4000 b_test_pairs=1000
+         batch=4 lr=1e-4 def_steps=100000 def_train_seconds=300 def_eval_pairs=400
+         ckpt_every=200 loader_workers=4 val_pairs=48 validate_every=250 ;;
   *) echo "results: --scale must be smoke, small or gpu" >&2; exit 2 ;;
 esac
 steps="${steps:-$def_steps}"
+train_seconds="${train_seconds:-$def_train_seconds}"
 eval_pairs="${eval_pairs:-$def_eval_pairs}"
 # World A's photographs come from Debian's opencv-doc and python3-skimage, or on the GPU
 # machine from the bundle (tools/gpu/make-bundle.sh); without them it would render with the
@@ -165,7 +173,8 @@ train() {  # train METHOD [--pretrained-featnet CKPT]
   [ -f "$d/$m.ckpt" ] && { log "train $m: done"; return 0; }
   spawn "train-$m" "$bin/noctua" --config "$out/config-A.json" train --local --method "$m" \
     --data "$out/world-A" --manifest "$out/world-A/manifest.txt" --out "$d" --resume auto \
-    --device "$device" --max-steps "$steps" --checkpoint-every "$ckpt_every" \
+    --device "$device" --max-steps "$steps" --max-seconds "$train_seconds" \
+    --checkpoint-every "$ckpt_every" --validate-every "$validate_every" \
     --validation-pairs "$val_pairs" --log-every 20 "$@"
 }
 featnet_ckpt="$out/train/featnet/featnet.ckpt"
@@ -188,7 +197,8 @@ evaluate() {  # evaluate WORLD METHOD
 
 # --- Phases -------------------------------------------------------------------------------
 write_configs
-log "scale $scale: $w x $h, $steps steps x batch $batch per trained stage, device $device"
+log "scale $scale: $w x $h, $steps steps x batch $batch per trained stage" \
+  "$([ "$train_seconds" != 0 ] && echo "or $train_seconds s"), device $device"
 log "training pairs $train_pairs; test pairs: world A $test_pairs, world B $b_test_pairs" \
   "(evaluated: $([ "$eval_pairs" -gt 0 ] && echo "the first $eval_pairs" || echo all))"
 rc=0

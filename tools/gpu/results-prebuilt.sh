@@ -1,0 +1,83 @@
+#!/usr/bin/env bash
+# The GPU scale of docs/results.md from the prebuilt binaries (tools/gpu/prebuild.sh), one
+# device call after another on one warm machine; nothing is built there.
+#
+#   tools/gpu/results-prebuilt.sh OUT_DIR [DEADLINE_S] [TRAIN_S]
+#
+# Each call does what is not done yet and stops DEADLINE_S seconds (default 560) after it
+# started, packing what exists into OUT_DIR:
+#   1. unpacks .gpu/prebuilt.tar.xz (once per machine);
+#   2. renders the two worlds of tools/results/run.sh --scale gpu on the CPU cores;
+#   3. trains featnet, joint and transnet-surf side by side on the GPU, TRAIN_S seconds each
+#      (default: what the deadline leaves after the evaluations), while SURF, SIFT and ORB are
+#      evaluated on the CPU cores; then evaluates the three on both worlds;
+#   4. (a later call) trains the rows that sit in front of the trained FeatNet, side by side,
+#      and evaluates them; then Figure 4.
+# OUT_DIR receives results.tgz (configs, logs, training logs with validation curves,
+# evaluations, figures; no checkpoints or images) and progress.txt. The report is made here
+# afterwards: tools/results/report.py --results DIR (matplotlib is not on the GPU machine).
+# On a machine without a GPU, NOCTUA_RESULTS_DEVICE=cpu NOCTUA_RESULTS_SCALE=smoke runs the
+# same sequence as a dry run.
+set -uo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+out="$1"; deadline="${2:-560}"; train_s="${3:-}"
+t0=$(date +%s)
+pre="${NOCTUA_PREBUILT_DIR:-/root/p}" res="${NOCTUA_RESULTS_DIR:-/root/results-gpu}"
+device="${NOCTUA_RESULTS_DEVICE:-cuda:0}" scale="${NOCTUA_RESULTS_SCALE:-gpu}"
+mkdir -p "$out" "$res/logs"
+elapsed() { echo $(( $(date +%s) - t0 )); }
+left() { echo $(( deadline - $(elapsed) - 25 )); }
+log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
+
+{
+  if [ ! -x "$pre/bin/noctua" ]; then
+    if [ -f "$root/.gpu/prebuilt.tar.xz" ]; then
+      mkdir -p "$pre" && tar -C "$pre" -xJf "$root/.gpu/prebuilt.tar.xz" ||
+        { log "cannot unpack .gpu/prebuilt.tar.xz"; exit 1; }
+    else
+      log "no $pre/bin/noctua and no .gpu/prebuilt.tar.xz (tools/gpu/prebuild.sh)"; exit 1
+    fi
+  fi
+  if [ "$device" != cpu ]; then
+    log "card: $(nvidia-smi --query-gpu=name,memory.total --format=csv,noheader)"
+    torch_lib="$(python3 -c 'import os, torch; print(os.path.join(os.path.dirname(torch.__file__), "lib"))')"
+    export LD_LIBRARY_PATH="$pre/lib:/opt/sys/usr/lib/x86_64-linux-gnu:$torch_lib:${LD_LIBRARY_PATH:-}"
+  fi
+  export NCCL_NVLS_ENABLE=0 TORCH_SYMM_MEM_DISABLE_MULTICAST=1 NVSHMEM_DISABLE_NVLS=1
+  R=(env NOCTUA_BIN="$pre/bin" bash "$root/tools/results/run.sh" --scale "$scale" --out "$res"
+     --device "$device")
+  "${R[@]}" --phases data --deadline-s "$(left)" | tail -n 6
+  # The classical rows need only the CPU: one thread each, beside the trainings' loaders.
+  OMP_NUM_THREADS=1 "${R[@]}" --phases eval --only surf,sift,orb --jobs 3 \
+    --deadline-s "$(left)" > "$res/logs/classical.out" 2>&1 & classical=$!
+
+  first=featnet,joint,transnet-surf
+  rest=transnet,transnet-after-featnet,sumlog,sumlog-e,mlp-e
+  if [ ! -f "$res/train/featnet/featnet.ckpt" ] || [ ! -f "$res/train/joint/joint.ckpt" ]; then
+    # What the deadline leaves after 25 s of start-up and about 90 s of evaluation.
+    t="${train_s:-$(( $(left) - 90 ))}"
+    log "training $first for $t s each"
+    "${R[@]}" --phases train --only "$first" --jobs 3 --train-seconds "$t" \
+      --deadline-s "$(left)" | grep -v '^== .*: done$' | tail -n 8
+    "${R[@]}" --phases eval --only "$first" --jobs 6 --deadline-s "$(left)" | tail -n 4
+  elif [ -f "$res/train/featnet/featnet.ckpt" ]; then
+    t="${train_s:-$(( $(left) - 120 ))}"
+    log "training $rest for $t s each (in front of the trained FeatNet)"
+    "${R[@]}" --phases train --only "$rest" --jobs 5 --train-seconds "$t" \
+      --deadline-s "$(left)" | tail -n 8
+    "${R[@]}" --phases eval --jobs 8 --deadline-s "$(left)" | tail -n 4
+    "${R[@]}" --phases figures --deadline-s "$(left)" | tail -n 3
+  fi
+  wait "$classical"
+  tail -n 3 "$res/logs/classical.out"
+  log "packing"
+  for m in "$res"/train/*/; do
+    [ -d "$m" ] || continue
+    n=$(basename "$m"); tail -n 1 "$res/logs/train-$n.log" 2>/dev/null | sed "s/^/$n: /"
+  done
+  [ "$device" != cpu ] && nvidia-smi --query-gpu=memory.used,utilization.gpu --format=csv,noheader
+} > "$out/progress.txt" 2>&1
+tar -C "$res" -czf "$out/results.tgz" --exclude='*.ckpt' --exclude='world-*/run_*' \
+  --exclude='cache-*' . 2>/dev/null
+ls -la "$out" >> "$out/progress.txt"
+tail -n 60 "$out/progress.txt"
