@@ -238,6 +238,7 @@ TEST(RansacReprojectionTest, ErrorIsThePixelDistanceOfTheStereoProjections) {
   RansacOptions o;
   o.refit_rounds = 1;
   o.local_refinement = false;
+  o.max_translation_sigma = 0;  // 12 points up to 33 m away: the metric alone is under test
   o.inlier_threshold_px = offset.norm() + 0.05;
   StatusOr<RansacResult> loose = RunRansac(P, Q, Eigen::VectorXd::Ones(12), o, &cam.calibration());
   ASSERT_TRUE(loose.ok() && loose->ok()) << loose.status();
