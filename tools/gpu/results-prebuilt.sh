@@ -27,6 +27,12 @@ device="${NOCTUA_RESULTS_DEVICE:-cuda:0}" scale="${NOCTUA_RESULTS_SCALE:-gpu}"
 mkdir -p "$out" "$res/logs"
 elapsed() { echo $(( $(date +%s) - t0 )); }
 left() { echo $(( deadline - $(elapsed) - 25 )); }
+# run.sh and noctua train read 0 or less as "no limit": a phase the deadline has no room for
+# is skipped instead of being started without one.
+room() {  # room SECONDS WHAT
+  [ "$1" -ge 30 ] && return 0
+  log "skipped: $2 (only $1 s left before the deadline)"; return 1
+}
 log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
 
 {
@@ -46,30 +52,35 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
   export NCCL_NVLS_ENABLE=0 TORCH_SYMM_MEM_DISABLE_MULTICAST=1 NVSHMEM_DISABLE_NVLS=1
   R=(env NOCTUA_BIN="$pre/bin" bash "$root/tools/results/run.sh" --scale "$scale" --out "$res"
      --device "$device")
-  "${R[@]}" --phases data --deadline-s "$(left)" | tail -n 6
+  room "$(left)" "rendering" && "${R[@]}" --phases data --deadline-s "$(left)" | tail -n 6
   # The classical rows need only the CPU: one thread each, beside the trainings' loaders.
-  OMP_NUM_THREADS=1 "${R[@]}" --phases eval --only surf,sift,orb --jobs 3 \
-    --deadline-s "$(left)" > "$res/logs/classical.out" 2>&1 & classical=$!
+  classical=""
+  if room "$(left)" "the classical rows"; then
+    OMP_NUM_THREADS=1 "${R[@]}" --phases eval --only surf,sift,orb --jobs 3 \
+      --deadline-s "$(left)" > "$res/logs/classical.out" 2>&1 & classical=$!
+  fi
 
   first=featnet,joint,transnet-surf
   rest=transnet,transnet-after-featnet,sumlog,sumlog-e,mlp-e
   if [ ! -f "$res/train/featnet/featnet.ckpt" ] || [ ! -f "$res/train/joint/joint.ckpt" ]; then
     # What the deadline leaves after 25 s of start-up and about 90 s of evaluation.
     t="${train_s:-$(( $(left) - 90 ))}"
-    log "training $first for $t s each"
+    room "$t" "training $first" && log "training $first for $t s each" &&
     "${R[@]}" --phases train --only "$first" --jobs 3 --train-seconds "$t" \
       --deadline-s "$(left)" | grep -v '^== .*: done$' | tail -n 8
+    room "$(left)" "evaluating $first" &&
     "${R[@]}" --phases eval --only "$first" --jobs 6 --deadline-s "$(left)" | tail -n 4
   elif [ -f "$res/train/featnet/featnet.ckpt" ]; then
     t="${train_s:-$(( $(left) - 120 ))}"
-    log "training $rest for $t s each (in front of the trained FeatNet)"
+    room "$t" "training $rest" &&
+    log "training $rest for $t s each (in front of the trained FeatNet)" &&
     "${R[@]}" --phases train --only "$rest" --jobs 5 --train-seconds "$t" \
       --deadline-s "$(left)" | tail -n 8
+    room "$(left)" "evaluating every row" &&
     "${R[@]}" --phases eval --jobs 8 --deadline-s "$(left)" | tail -n 4
-    "${R[@]}" --phases figures --deadline-s "$(left)" | tail -n 3
+    room "$(left)" "figures" && "${R[@]}" --phases figures --deadline-s "$(left)" | tail -n 3
   fi
-  wait "$classical"
-  tail -n 3 "$res/logs/classical.out"
+  if [ -n "$classical" ]; then wait "$classical"; tail -n 3 "$res/logs/classical.out"; fi
   log "packing"
   for m in "$res"/train/*/; do
     [ -d "$m" ] || continue
