@@ -180,7 +180,9 @@ TEST_P(RecomputeFeatNetTest, MatchesTheUnrecomputedNetwork) {
     EXPECT_LE(MaxAbsDiff(item.value().to(at::kDouble), bb[item.key()].to(at::kDouble)), 1e-6)
         << item.key();
   }
-  if (GetParam() == DecoderNorm::kBatch) EXPECT_GT(ba.size(), 20u);
+  if (GetParam() == DecoderNorm::kBatch) {
+    EXPECT_GT(ba.size(), 20u);
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(DecoderNorms, RecomputeFeatNetTest,
