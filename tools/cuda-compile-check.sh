@@ -18,7 +18,9 @@ if [ ! -x "$cuda/bin/nvcc" ]; then
   exit 0
 fi
 T="$("$root/tools/fetch-torch-cuda.sh")"
-cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release \
+# -O0: the question is whether they compile, and code generation is most of an -O3 compile.
+cmake -S "$root" -B "$build" -G Ninja \
+  -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="-O0 -DNDEBUG" \
   "-DCMAKE_PREFIX_PATH=$T;$T/share/cmake" -DProtobuf_INCLUDE_DIR=/usr/include \
   -DNOCTUA_WITH_NCCL=ON -DNOCTUA_WITH_GLOO=OFF -DNOCTUA_BUILD_TESTS=OFF -DNOCTUA_BUILD_BENCH=ON \
   -DCUDAToolkit_ROOT="$cuda" > "$build.configure.log" 2>&1 ||

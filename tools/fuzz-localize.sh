@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Fuzzes LocalizePair request decoding and validation (tests/localize_service/
 # localize_request_fuzzer.cc) with libFuzzer, ASan and UBSan for a bounded time:
-#   tools/fuzz-localize.sh [SECONDS]        # default 60; CI runs 30 (CTest localize_request_fuzz_30s)
-# Builds a clang configuration of its own in $NOCTUA_FUZZ_BUILD_DIR (default build-fuzz/),
+#   tools/fuzz-localize.sh [SECONDS]        # default 60; tools/test.sh (CI) runs 30
+# Builds a clang configuration of its own in $NOCTUA_FUZZ_BUILD_DIR (default build-fuzz/;
+# tools/test.sh points it at its sanitizer build, configured the same way, and sets
+# NOCTUA_FUZZ_BUILD_TYPE=Debug, so that nothing is built twice),
 # seeds a corpus, runs, and exits non-zero on any crash, sanitizer report, timeout or
 # out-of-memory, and when clang++ or libFuzzer is missing (install them with
 # tools/install-deps.sh: clang, libclang-rt-14-dev). It never skips.
@@ -23,8 +25,9 @@ clang++ -fsanitize=fuzzer,address,undefined "$probe/probe.cc" -o "$probe/probe" 
   fail "clang++ cannot link libFuzzer (install libclang-rt-14-dev): $(head -c 400 "$probe/err")"
 
 echo "== fuzz-localize: configuring $build (clang, ASan + UBSan + libFuzzer coverage)"
-cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link" \
+cmake -S "$root" -B "$build" -G Ninja \
+  -DCMAKE_BUILD_TYPE="${NOCTUA_FUZZ_BUILD_TYPE:-RelWithDebInfo}" \
+  -DCMAKE_CXX_COMPILER="$(command -v clang++)" -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link" \
   -DNOCTUA_FUZZ=ON -DNOCTUA_SANITIZE=ON -DNOCTUA_WITH_TORCH=OFF -DNOCTUA_BUILD_BENCH=OFF \
   >"$probe/cmake.log" 2>&1 || { tail -40 "$probe/cmake.log" >&2; fail "cmake configure"; }
 echo "== fuzz-localize: building"

@@ -10,6 +10,7 @@
 #
 #   tools/main-job.sh                       # build/bin from the default build
 #   NOCTUA_MAIN_PAIRS=256 NOCTUA_MAIN_EPOCHS=2 tools/main-job.sh
+#   (also NOCTUA_MAIN_TEST_PAIRS, NOCTUA_MAIN_BATCH, NOCTUA_MAIN_FRAMES: keyframes per run)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bin="${NOCTUA_BIN:-$root/build/bin}"
@@ -18,6 +19,7 @@ pairs="${NOCTUA_MAIN_PAIRS:-96}"        # training pairs
 test_pairs="${NOCTUA_MAIN_TEST_PAIRS:-48}"
 epochs="${NOCTUA_MAIN_EPOCHS:-1}"
 batch="${NOCTUA_MAIN_BATCH:-8}"         # global batch (pairs per optimiser step)
+frames="${NOCTUA_MAIN_FRAMES:-120}"     # keyframes per run of the rendered world
 export MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=68719476736
 
 for b in noctua noctua-coordinator noctua-worker noctua-localizer; do
@@ -41,7 +43,7 @@ wait_for_file() {  # wait_for_file <path> <what>
 # One config for every process: image size, pairs, a short schedule.
 cat > "$dir/config.json" <<EOF
 {
-  "synth": {"width": 128, "height": 96, "runs": 8, "frames": 120,
+  "synth": {"width": 128, "height": 96, "runs": 8, "frames": $frames,
             "schedule": {"first_repeat_hour": 19.0, "repeat_interval_hours": 1.5}},
   "data": {"pairs": {"train_pairs": $pairs, "test_pairs": $test_pairs,
                      "query_runs": [1, 2, 3, 4, 5, 6, 7], "test_runs": [2, 4, 6]},

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The README's test command (and CI's): installs what is missing, builds, runs every test
-# suite, then rebuilds the torch-free code with ASan + UBSan and runs its tests again.
+# suite, compiles the CUDA configuration's torch-sensitive sources, then rebuilds the
+# torch-free code with clang, ASan + UBSan, runs its tests again and fuzzes request decoding.
 # Exits non-zero on any failed, skipped or not-run test.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -26,7 +27,7 @@ run_ctest() {  # run_ctest <build dir> <label for messages>
   rm -f "$log"
 }
 
-echo "== build (RelWithDebInfo, with torch)"
+echo "== build (Quick: -O1, no debug info; with torch)"
 NOCTUA_BUILD_DIR="$root/build" "$root/tools/build.sh" -DNOCTUA_WITH_TORCH=ON -DNOCTUA_SANITIZE=OFF
 echo "== tests"
 run_ctest "$root/build" "main build"
@@ -37,11 +38,18 @@ if [ "${NOCTUA_SKIP_CUDA_CHECK:-0}" != "1" ]; then
 fi
 
 if [ "${NOCTUA_SKIP_SANITIZE:-0}" != "1" ]; then
-  echo "== build (ASan + UBSan, torch-free)"
-  NOCTUA_BUILD_DIR="$root/build-sanitize" "$root/tools/build.sh" -DNOCTUA_WITH_TORCH=OFF \
-    -DNOCTUA_SANITIZE=ON -DNOCTUA_BUILD_BENCH=OFF -DCMAKE_BUILD_TYPE=Debug
+  # clang, so that the same tree also builds the LocalizePair request fuzzer (libFuzzer
+  # coverage on every file costs little next to a second sanitized tree of its own).
+  san="$root/build-sanitize"
+  echo "== build (clang, ASan + UBSan + fuzzer coverage, torch-free)"
+  NOCTUA_BUILD_DIR="$san" "$root/tools/build.sh" -DNOCTUA_WITH_TORCH=OFF -DNOCTUA_SANITIZE=ON \
+    -DNOCTUA_BUILD_BENCH=OFF -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_COMPILER="$(command -v clang++)" \
+    -DCMAKE_CXX_FLAGS=-fsanitize=fuzzer-no-link -DNOCTUA_FUZZ=ON
   echo "== tests under sanitizers"
   ASAN_OPTIONS="detect_leaks=1:abort_on_error=1" UBSAN_OPTIONS="print_stacktrace=1" \
-    run_ctest "$root/build-sanitize" "sanitizer build"
+    run_ctest "$san" "sanitizer build"
+  echo "== fuzzing LocalizePair request decoding for 30 s (tools/fuzz-localize.sh)"
+  NOCTUA_FUZZ_BUILD_DIR="$san" NOCTUA_FUZZ_BUILD_TYPE=Debug NOCTUA_JOBS="$jobs" \
+    "$root/tools/fuzz-localize.sh" 30
 fi
 echo "test.sh: all tests passed"

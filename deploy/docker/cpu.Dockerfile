@@ -21,7 +21,7 @@ COPY . ${NOCTUA_SRC}
 WORKDIR ${NOCTUA_SRC}
 RUN --mount=type=cache,target=/root/.cache/ccache \
     NOCTUA_BUILD_DIR=${NOCTUA_SRC}/build NOCTUA_JOBS=${NOCTUA_JOBS:-$(nproc)} \
-      tools/build.sh -DNOCTUA_BUILD_TESTS=OFF -DNOCTUA_BUILD_BENCH=OFF \
+      tools/build.sh -DCMAKE_BUILD_TYPE=RelWithDebInfo -DNOCTUA_BUILD_TESTS=OFF -DNOCTUA_BUILD_BENCH=OFF \
     && mkdir -p /out/bin \
     && for b in noctua noctua-coordinator noctua-worker noctua-localizer; do \
          objcopy --strip-debug build/bin/$b /out/bin/$b; \

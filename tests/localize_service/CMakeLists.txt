@@ -65,14 +65,6 @@ if(NOCTUA_FUZZ)
                         PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/fuzz)
   noctua_target_warnings(localize_request_fuzzer)
   noctua_target_warnings(localize_fuzz_seeds)
-elseif(NOT NOCTUA_SANITIZE)
-  find_program(NOCTUA_CLANGXX clang++)
-  if(NOCTUA_CLANGXX)
-    add_test(NAME localize_request_fuzz_30s
-             COMMAND ${PROJECT_SOURCE_DIR}/tools/fuzz-localize.sh 30)
-    set_tests_properties(localize_request_fuzz_30s PROPERTIES
-      TIMEOUT 1500
-      LABELS "fuzz"
-      ENVIRONMENT "NOCTUA_FUZZ_BUILD_DIR=${CMAKE_BINARY_DIR}/fuzz-build")
-  endif()
 endif()
+# The fuzzer runs from tools/test.sh (30 s after the sanitizer build's tests, in that build),
+# not as a CTest here: registered in this build it compiled a clang tree of its own (463 s).

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# CI smoke run of the README's main job (tools/main-job.sh) at its smallest: 16 training pairs,
-# two optimiser steps on a coordinator + 2 workers, 8 test pairs through the localizer's RPC.
+# CI smoke run of the README's main job (tools/main-job.sh) at its smallest: a world of 8 runs
+# x 40 keyframes, 16 training pairs, two optimiser steps on a coordinator + 2 workers, 8 test
+# pairs through the localizer's RPC.
 # Checks what must hold whatever the (untrained) numbers: the job succeeded, the checkpoint it
 # committed was served, and every test pair was evaluated through the RPC by that model.
 #   main_job_smoke.sh <repo root> <bin dir>
@@ -9,7 +10,7 @@ root="$1"; bin="$2"
 dir="$(mktemp -d /tmp/noctua-main-smoke.XXXXXX)"
 trap 'rm -rf "$dir"' EXIT
 NOCTUA_BIN="$bin" NOCTUA_MAIN_DIR="$dir/run" NOCTUA_MAIN_PAIRS=16 NOCTUA_MAIN_TEST_PAIRS=8 \
-  NOCTUA_MAIN_BATCH=8 "$root/tools/main-job.sh" > "$dir/out.log" 2>&1 || {
+  NOCTUA_MAIN_BATCH=8 NOCTUA_MAIN_FRAMES=40 "$root/tools/main-job.sh" > "$dir/out.log" 2>&1 || {
   cat "$dir/out.log"; tail -n 20 "$dir"/run/*.log; exit 1; }
 cat "$dir/out.log"
 grep -q "SUCCEEDED" "$dir/out.log"

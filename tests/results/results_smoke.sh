@@ -9,7 +9,7 @@ set -euo pipefail
 root="$1"; bin="$2"
 dir="$(mktemp -d /tmp/noctua-results-smoke.XXXXXX)"
 trap 'rm -rf "$dir"' EXIT
-NOCTUA_BIN="$bin" bash "$root/tools/results/run.sh" --scale smoke --out "$dir/r" > "$dir/out.log" 2>&1 || {
+NOCTUA_BIN="$bin" bash "$root/tools/results/run.sh" --scale smoke --jobs 2 --out "$dir/r" > "$dir/out.log" 2>&1 || {
   cat "$dir/out.log"; tail -n 20 "$dir"/r/logs/*.log; exit 1; }
 tail -n 5 "$dir/out.log"
 /usr/bin/python3 - "$dir/r" <<'PY'
@@ -18,7 +18,7 @@ r = sys.argv[1]
 learned = ["featnet", "transnet", "transnet-after-featnet", "joint", "transnet-surf",
            "sumlog", "sumlog-e", "mlp-e"]
 methods = learned + ["surf", "sift", "orb"]
-want_pairs = {"A": 16, "B": 8}
+want_pairs = {"A": 8, "B": 4}
 for m in learned:
     steps = [json.loads(l) for l in open(os.path.join(r, "train", m, "train_log.jsonl"))
              if '"validation"' not in l]

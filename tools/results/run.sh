@@ -60,7 +60,7 @@ photos=true val_pairs=16 ckpt_every=50 loader_workers=2 train_extra="" def_eval_
 def_train_seconds=0 validate_every=0
 case "$scale" in
   smoke) w=64 h=48 a_runs=8 a_first=17.0 a_step=1.75 a_test="1,2,4" a_frames=40 b_runs=4 b_frames=30
-         train_pairs=48 test_pairs=16 b_test_pairs=8 batch=2 lr=1e-4 def_steps=2 val_pairs=4
+         train_pairs=48 test_pairs=8 b_test_pairs=4 batch=2 lr=1e-4 def_steps=2 val_pairs=4
          # 12 keypoints a 64 x 48 image: loose outlier rejection so that the pose and keypoint
          # losses (and their backward pass) run in the plumbing check too.
          train_extra=', "outlier_tolerance": 1000.0, "min_inliers": 3' ;;
@@ -228,14 +228,18 @@ if has figures; then
     ls "$out/figures/figure4-$m-A-"* > /dev/null 2>&1 && continue
     log "figure 4: $m"
     for wd in A B; do
-      "$bin/noctua" --config "$out/config-A.json" --log-level warn figure --data "$out/world-$wd" \
-        --manifest "$out/world-$wd/manifest.txt" --method "$m" --checkpoint "$ck" --pairs 3 \
-        --device "$device" --out "$out/figures/$wd" > "$out/logs/figure-$m-$wd.log" 2>&1 || rc=1
-      for f in "$out/figures/$wd/figure4-$m-"*.png; do
-        [ -f "$f" ] && mv "$f" "$out/figures/$(basename "${f%.png}" | sed "s/figure4-$m-/figure4-$m-$wd-/").png"
-      done
+      spawn "figure-$m-$wd" "$bin/noctua" --config "$out/config-A.json" --log-level warn figure \
+        --data "$out/world-$wd" --manifest "$out/world-$wd/manifest.txt" --method "$m" \
+        --checkpoint "$ck" --pairs 3 --device "$device" --out "$out/figures/$m-$wd"
     done
   done
+  drain || rc=1
+  for m in joint transnet-after-featnet featnet; do for wd in A B; do
+    for f in "$out/figures/$m-$wd/figure4-$m-"*.png; do
+      [ -f "$f" ] && mv "$f" "$out/figures/$(basename "${f%.png}" | sed "s/figure4-$m-/figure4-$m-$wd-/").png"
+    done
+    rmdir "$out/figures/$m-$wd" 2> /dev/null || true
+  done; done
 fi
 if has report; then
   log "report"
