@@ -6,7 +6,8 @@
 #
 # Each call does what is not done yet and stops DEADLINE_S seconds (default 560) after it
 # started, packing what exists into OUT_DIR:
-#   1. unpacks .gpu/prebuilt.tar.xz (once per machine);
+#   1. unpacks .gpu/prebuilt.tar.xz and the photographs of .gpu/extra.tgz (once per machine;
+#      carry both);
 #   2. renders the two worlds of tools/results/run.sh --scale gpu on the CPU cores;
 #   3. trains featnet, joint and transnet-surf side by side on the GPU, TRAIN_S seconds each
 #      (default: what the deadline leaves after the evaluations), while SURF, SIFT and ORB are
@@ -43,6 +44,12 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
     else
       log "no $pre/bin/noctua and no .gpu/prebuilt.tar.xz (tools/gpu/prebuild.sh)"; exit 1
     fi
+  fi
+  # World A's photographs (run.sh looks for them under /opt/sys/photos where the Debian
+  # packages are missing): without them it would render procedural textures only.
+  if [ ! -d /opt/sys/photos ] && [ -f "$root/.gpu/extra.tgz" ]; then
+    mkdir -p /opt/sys && tar -C /opt/sys -xzf "$root/.gpu/extra.tgz" ./photos ||
+      log "cannot unpack the photographs of .gpu/extra.tgz: world A will be procedural"
   fi
   if [ "$device" != cpu ]; then
     log "card: $(nvidia-smi --query-gpu=name,memory.total --format=csv,noheader)"
