@@ -9,6 +9,7 @@
 //
 //   learning_curve --data DIR --manifest FILE --method featnet [--train-pairs 8]
 //                  [--val-pairs 0] [--steps 100] [--eval-every 20] [--json curve.jsonl]
+//                  [--device cpu|cuda:N]
 //                  [--config cfg.json] [--set train.learning_rate=1e-4 ...]
 //
 // The training pairs are the first --train-pairs of the manifest's train split; the
@@ -177,7 +178,7 @@ nlohmann::json Diagnose(ModelBundle& bundle, const PairBatch& b, const NoctuaCon
 }
 
 struct Flags {
-  std::string data, manifest, method = "featnet", json, init, save;
+  std::string data, manifest, method = "featnet", json, init, save, device = "cpu";
   int train_pairs = 8, val_pairs = 0, eval_every = 20, threads = 0, keypoint_only_steps = 0;
   bool diagnose = false;
   int64_t steps = 100;
@@ -221,8 +222,15 @@ int Run(const Flags& flags, NoctuaConfig config) {
     val_loader = std::move(*v);
   }
 
+  at::Device device = at::kCPU;
+  try {
+    device = at::Device(flags.device);
+  } catch (const std::exception&) {
+    return fail(InvalidArgumentError(
+        fmt::format("--device {}: not a device (cpu, cuda, cuda:N)", flags.device)));
+  }
   StatusOr<ModelBundle> bundle =
-      CreateModelBundle(*method, config, at::kCPU, /*for_training=*/true, flags.seed);
+      CreateModelBundle(*method, config, device, /*for_training=*/true, flags.seed);
   if (!bundle.ok()) return fail(bundle.status());
   if (!flags.init.empty()) {
     StatusOr<Checkpoint> ck = ReadCheckpoint(flags.init);
@@ -341,6 +349,7 @@ int main(int argc, char** argv) {
   app.add_flag("--diagnose", f.diagnose, "at each evaluation, examine the matcher on pair 0");
   app.add_option("--seed", f.seed, "network initialisation seed");
   app.add_option("--threads", f.threads, "intra-op threads (0: libtorch's default)");
+  app.add_option("--device", f.device, "cpu, cuda or cuda:N")->capture_default_str();
   NOCTUA_CLI_PARSE(app, argc, argv);
   StatusOr<NoctuaConfig> config = SetUpProcess(common, "learning_curve");
   if (!config.ok()) return ReportFatal("learning_curve", config.status());

@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Learning curves on the GPU from the prebuilt binaries (tools/gpu/prebuild.sh): FeatNet and
+# the joint model train side by side, from the same seed, on the first TRAIN_PAIRS training
+# pairs of the GPU-scale world A, and every EVAL_EVERY steps localize those pairs and the
+# first VAL_PAIRS held-out test pairs with the inference of `noctua eval` (bench/train/learning_curve).
+# The world is the one the first call of tools/gpu/results-prebuilt.sh rendered on the same
+# warm machine.
+#
+#   tools/gpu/learning-prebuilt.sh OUT_DIR [SECONDS] [STEPS] [TRAIN_PAIRS] [EVAL_EVERY] [VAL_PAIRS]
+#     defaults 480 s, 3000 steps, 8 pairs, every 100 steps, 32 held-out pairs
+#
+# OUT_DIR receives curve-METHOD.jsonl (one JSON line per step and per evaluation) and
+# curve-METHOD.log; each run stops at SECONDS or STEPS, whichever comes first, keeping every
+# line written so far. On a machine without a GPU, NOCTUA_RESULTS_DEVICE=cpu with
+# NOCTUA_PREBUILT_DIR and NOCTUA_RESULTS_DIR pointing at a build and a results directory runs
+# the same sequence as a dry run.
+set -uo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+out="$1"; seconds="${2:-480}"; steps="${3:-3000}"; pairs="${4:-8}"; every="${5:-100}"
+val="${6:-32}"
+pre="${NOCTUA_PREBUILT_DIR:-/root/p}" res="${NOCTUA_RESULTS_DIR:-/root/results-gpu}"
+device="${NOCTUA_RESULTS_DEVICE:-cuda:0}"
+mkdir -p "$out"
+world="$res/world-A"
+bench="$pre/bench/learning_curve"
+[ -x "$bench" ] || [ ! -f "$root/.gpu/prebuilt.tar.xz" ] ||
+  { mkdir -p "$pre" && tar -C "$pre" -xJf "$root/.gpu/prebuilt.tar.xz"; }
+[ -x "$bench" ] || { echo "learning-prebuilt: no $bench (tools/gpu/prebuild.sh)" >&2; exit 1; }
+[ -f "$world/manifest.txt" ] ||
+  { echo "learning-prebuilt: no $world (the first call of results-prebuilt.sh renders it)" >&2; exit 1; }
+if [ "$device" != cpu ]; then
+  torch_lib="$(python3 -c 'import os, torch; print(os.path.join(os.path.dirname(torch.__file__), "lib"))')"
+  export LD_LIBRARY_PATH="$pre/lib:/opt/sys/usr/lib/x86_64-linux-gnu:$torch_lib:${LD_LIBRARY_PATH:-}"
+fi
+for m in featnet joint; do
+  rm -f "$out/curve-$m.jsonl"
+  timeout --signal=TERM --kill-after=10 "$seconds" "$bench" --config "$res/config-A.json" \
+    --data "$world" --manifest "$world/manifest.txt" --method "$m" --train-pairs "$pairs" \
+    --val-pairs "$val" --steps "$steps" --eval-every "$every" --device "$device" \
+    --json "$out/curve-$m.jsonl" > "$out/curve-$m.log" 2>&1 &
+done
+wait
+for m in featnet joint; do
+  echo "== $m"
+  grep -E '^eval step|rror' "$out/curve-$m.log" | tail -n 12
+done
