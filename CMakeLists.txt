@@ -1,4 +1,10 @@
 cmake_minimum_required(VERSION 3.22)
+# Quick, the build type of tools/build.sh (the tests, CI, the demo): -O1 without debug info
+# compiles a torch translation unit in half the time of RelWithDebInfo (training_step.cc:
+# 25 s against 55 s here), and the tests' hot loops run in libtorch and OpenCV, which keep
+# their own optimisation. Benchmark figures come from RelWithDebInfo or Release builds
+# (docs/performance.md). Set before project(), which would otherwise create it empty.
+set(CMAKE_CXX_FLAGS_QUICK "-O1 -DNDEBUG" CACHE STRING "C++ flags of the Quick build type")
 project(noctua VERSION 0.1.0 LANGUAGES CXX)
 
 # ---- Options ------------------------------------------------------------------------------
@@ -16,16 +22,6 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
 endif()
-# Quick, the build type of tools/build.sh (the tests, CI, the demo): -O1 without debug info
-# compiles a torch translation unit in half the time of RelWithDebInfo (training_step.cc:
-# 25 s against 55 s here), and the tests' hot loops run in libtorch and OpenCV, which keep
-# their own optimisation. Benchmark figures come from RelWithDebInfo or Release builds
-# (docs/performance.md).
-set(CMAKE_CXX_FLAGS_QUICK "-O1 -DNDEBUG" CACHE STRING "C++ flags of the Quick build type")
-foreach(_kind EXE SHARED MODULE STATIC)
-  set(CMAKE_${_kind}_LINKER_FLAGS_QUICK "" CACHE STRING "Linker flags of the Quick build type")
-endforeach()
-set(CMAKE_MAP_IMPORTED_CONFIG_QUICK Release RelWithDebInfo "")
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
