@@ -67,10 +67,11 @@ int RunDemo(const CommonFlags& common, const DemoFlags& flags) {
       PathErrorAccumulator acc;
       for (int i = 0; i < flags.pairs; ++i) {
         // A repeat run's offset from the taught path: along-track, lateral, heading.
+        // Each draw named, so that every compiler draws them in this order.
         const double dx = 1.0 * uni(rng), dy = 1.0 * uni(rng), yaw = 3.0 * M_PI / 180 * uni(rng);
+        const double roll = 0.01 * uni(rng), pitch = 0.01 * uni(rng), dz = 0.05 * uni(rng);
         const VehicleRelativePose T_v(
-            SE3(RotationFromRollPitchYaw(0.01 * uni(rng), 0.01 * uni(rng), yaw),
-                Eigen::Vector3d(dx, dy, 0.05 * uni(rng))));
+            SE3(RotationFromRollPitchYaw(roll, pitch, yaw), Eigen::Vector3d(dx, dy, dz)));
         const RelativePose T_ts = mounting->ToCamera(T_v);
         SimulatedMatchOptions sim;
         sim.num_matches = flags.matches;

@@ -83,9 +83,12 @@ Score Evaluate(const SE3& T, const Eigen::Matrix3Xd& P, const Eigen::Matrix3Xd& 
 int RequiredIterations(double inlier_ratio, int sample_size, double confidence) {
   const double p_clean = std::pow(inlier_ratio, sample_size);
   if (p_clean >= 1.0) return 1;
-  if (p_clean <= 0.0) return INT32_MAX;
-  const double n = std::log(1.0 - confidence) / std::log(1.0 - p_clean);
-  return n >= static_cast<double>(INT32_MAX) ? INT32_MAX : static_cast<int>(std::ceil(n));
+  if (!(p_clean > 0.0)) return INT32_MAX;
+  // log1p: for a clean-sample probability below 1e-16, log(1 - p) is 0 and the ratio -inf
+  // (whose conversion to int is undefined; UBSan caught it in `noctua demo`).
+  const double n = std::log1p(-confidence) / std::log1p(-p_clean);
+  if (!(n < static_cast<double>(INT32_MAX))) return INT32_MAX;
+  return std::max(1, static_cast<int>(std::ceil(n)));
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 #include "core/geometry/stereo_refine.h"
 
 #include <cmath>
+#include <vector>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
@@ -62,21 +63,31 @@ StatusOr<StereoRefinement> RefinePoseStereo(const Eigen::Matrix3Xd& P, const Eig
     return FailedPreconditionError(
         fmt::format("stereo refinement: {} correspondences (needs 3)", idx.size()));
   }
+  // A source point that the initial pose puts behind the camera has no reprojection error:
+  // it is left out (an outlier of that pose), instead of failing the whole refinement.
+  std::vector<int> used;
+  used.reserve(idx.size());
   double w_sum = 0;
   for (int i : idx) {
     if (!(Q(2, i) > 0)) {
       return FailedPreconditionError("stereo refinement: a target point is not in front");
     }
+    if (!((initial * Eigen::Vector3d(P.col(i))).z() > 0)) continue;
+    used.push_back(i);
     w_sum += w(i);
+  }
+  if (used.size() < 3) {
+    return FailedPreconditionError(fmt::format(
+        "stereo refinement: {} of {} source points in front of the camera at the initial pose "
+        "(needs 3)", used.size(), idx.size()));
   }
   if (!(w_sum > 0)) return FailedPreconditionError("stereo refinement: no weight");
 
   StereoRefinement out;
   out.T = initial;
+  out.used = static_cast<int>(used.size());
   Normal n;
-  if (!Accumulate(out.T, P, Q, w, idx, camera, 1.0, &n)) {
-    return FailedPreconditionError("stereo refinement: a source point maps behind the camera");
-  }
+  Accumulate(out.T, P, Q, w, used, camera, 1.0, &n);  // every point of `used` is in front
   double lambda = 1e-6;  // Levenberg-Marquardt damping, relative to diag(H)
   bool converged = false;
   for (int it = 0; it < max_iterations && !converged; ++it) {
@@ -94,7 +105,7 @@ StatusOr<StereoRefinement> RefinePoseStereo(const Eigen::Matrix3Xd& P, const Eig
       }
       const SE3 candidate = SE3::Exp(delta) * out.T;
       Normal next;
-      if (Accumulate(candidate, P, Q, w, idx, camera, 1.0, &next) && next.cost <= n.cost) {
+      if (Accumulate(candidate, P, Q, w, used, camera, 1.0, &next) && next.cost <= n.cost) {
         out.T = candidate;
         n = next;
         lambda = std::max(lambda * 0.1, 1e-12);
@@ -109,9 +120,9 @@ StatusOr<StereoRefinement> RefinePoseStereo(const Eigen::Matrix3Xd& P, const Eig
   }
 
   // Covariance with weights of mean 1, so that it does not depend on their overall scale.
-  const double k = static_cast<double>(idx.size());
+  const double k = static_cast<double>(used.size());
   Normal unit;
-  Accumulate(out.T, P, Q, w, idx, camera, k / w_sum, &unit);
+  Accumulate(out.T, P, Q, w, used, camera, k / w_sum, &unit);
   out.rms_px = std::sqrt(n.cost / w_sum);
   const double dof = std::max(1.0, 3.0 * k - 6.0);
   const double sigma2 = unit.cost / dof;

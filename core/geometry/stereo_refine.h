@@ -25,6 +25,8 @@ struct StereoRefinement {
   SE3 T;                      // the refined target <- source transform
   double rms_px = 0;          // weighted RMS reprojection error at T (pixels)
   int iterations = 0;         // Gauss-Newton steps taken
+  int used = 0;               // correspondences refined over: those the initial pose puts in
+                              // front of the camera
   // Covariance of the left perturbation (translation rho, rotation phi) at T:
   // rms_px^2 * H^-1, with H the Gauss-Newton matrix of the weights normalised to mean 1.
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
@@ -34,9 +36,10 @@ struct StereoRefinement {
 
 // Refines `initial` over the correspondences `indices` (source p_i, target q_i, weights
 // w_i > 0, the target points back-projected with `camera`). Stops after `max_iterations` or
-// when a step moves the pose by less than 1e-10. FAILED_PRECONDITION when fewer than 3
-// correspondences are given, a point is not in front of the camera, or the normal equations
-// are singular (a degenerate set).
+// when a step moves the pose by less than 1e-10. Source points that `initial` puts behind
+// the camera are left out. FAILED_PRECONDITION when fewer than 3 correspondences remain, a
+// target point is not in front of the camera, or the normal equations are singular (a
+// degenerate set).
 StatusOr<StereoRefinement> RefinePoseStereo(const Eigen::Matrix3Xd& source,
                                             const Eigen::Matrix3Xd& target,
                                             const Eigen::VectorXd& weights,

@@ -24,6 +24,13 @@ struct Scene {
   std::vector<int> all;
 };
 
+// Three draws in a fixed order (a function's arguments are evaluated in an unspecified order:
+// GCC and clang draw Eigen::Vector3d(unit(rng), unit(rng), unit(rng)) differently).
+Eigen::Vector3d Normal3(std::normal_distribution<double>& unit, std::mt19937_64& rng) {
+  const double x = unit(rng), y = unit(rng), z = unit(rng);
+  return Eigen::Vector3d(x, y, z);
+}
+
 // noise_px in the target's observations; source_noise_px in the source's.
 Scene MakeScene(uint64_t seed, int n, double noise_px, double source_noise_px = -1) {
   if (source_noise_px < 0) source_noise_px = noise_px;
@@ -36,15 +43,14 @@ Scene MakeScene(uint64_t seed, int n, double noise_px, double source_noise_px = 
   s.w = Eigen::VectorXd::Ones(n);
   const StereoCalibration& c = s.camera.calibration();
   auto observe = [&](const Eigen::Vector3d& x, double sigma) {
-    Eigen::Vector3d uvd =
-        s.camera.Project(x) + sigma * Eigen::Vector3d(unit(rng), unit(rng), unit(rng));
+    Eigen::Vector3d uvd = s.camera.Project(x) + sigma * Normal3(unit, rng);
     uvd.z() = std::max(uvd.z(), 0.2);
     return s.camera.BackProject(uvd);
   };
   for (int i = 0; i < n; ++i) {
     const double z = 3.0 + 57.0 * uni(rng) * uni(rng);
-    const Eigen::Vector3d p = s.camera.BackProject(512 * uni(rng), 384 * uni(rng),
-                                                   c.fu * c.baseline / z);
+    const double u = 512 * uni(rng), v = 384 * uni(rng);
+    const Eigen::Vector3d p = s.camera.BackProject(u, v, c.fu * c.baseline / z);
     s.P.col(i) = observe(p, source_noise_px);
     s.Q.col(i) = observe(s.T * p, noise_px);
     s.all.push_back(i);
@@ -133,10 +139,10 @@ TEST(StereoRefineTest, PredictsTheSpreadOfItsOwnEstimates) {
       std::normal_distribution<double> unit(0.0, 1.0);
       for (int i = 0; i < 60; ++i) {
         Eigen::Vector3d q = s.camera.Project(geometry.Q.col(i));
-        q += 0.5 * Eigen::Vector3d(unit(rng), unit(rng), unit(rng));
+        q += 0.5 * Normal3(unit, rng);
         s.Q.col(i) = s.camera.BackProject(q);
         Eigen::Vector3d p = s.camera.Project(geometry.P.col(i));
-        p += source_noise * Eigen::Vector3d(unit(rng), unit(rng), unit(rng));
+        p += source_noise * Normal3(unit, rng);
         s.P.col(i) = s.camera.BackProject(p);
       }
       StatusOr<StereoRefinement> r =
