@@ -21,6 +21,7 @@ add_library(noctua_geometry
   geometry/simulated_matches.cc)
 target_link_libraries(noctua_geometry PUBLIC noctua_util Eigen3::Eigen)
 noctua_target_warnings(noctua_geometry)
+noctua_sanitizer_optimize(noctua_geometry)
 
 add_library(noctua_config
   config/config.cc

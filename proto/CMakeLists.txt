@@ -38,3 +38,8 @@ add_library(noctua_localization_convert convert/localization_convert.cc)
 target_link_libraries(noctua_localization_convert PUBLIC noctua_proto_convert noctua_data
                                                         noctua_geometry noctua_util)
 noctua_target_warnings(noctua_localization_convert)
+if(NOCTUA_FUZZ)
+  # libFuzzer's coverage on the code it fuzzes only: on every file (CMAKE_CXX_FLAGS) its
+  # comparison tracing made the sanitizer build's tests 2-4x slower.
+  target_compile_options(noctua_localization_convert PRIVATE -fsanitize=fuzzer-no-link)
+endif()

@@ -27,7 +27,7 @@ clang++ -fsanitize=fuzzer,address,undefined "$probe/probe.cc" -o "$probe/probe" 
 echo "== fuzz-localize: configuring $build (clang, ASan + UBSan + libFuzzer coverage)"
 cmake -S "$root" -B "$build" -G Ninja \
   -DCMAKE_BUILD_TYPE="${NOCTUA_FUZZ_BUILD_TYPE:-RelWithDebInfo}" \
-  -DCMAKE_CXX_COMPILER="$(command -v clang++)" -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link" \
+  -DCMAKE_CXX_COMPILER="$(command -v clang++)" \
   -DNOCTUA_FUZZ=ON -DNOCTUA_SANITIZE=ON -DNOCTUA_WITH_TORCH=OFF -DNOCTUA_BUILD_BENCH=OFF \
   >"$probe/cmake.log" 2>&1 || { tail -40 "$probe/cmake.log" >&2; fail "cmake configure"; }
 echo "== fuzz-localize: building"

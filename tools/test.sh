@@ -38,13 +38,13 @@ if [ "${NOCTUA_SKIP_CUDA_CHECK:-0}" != "1" ]; then
 fi
 
 if [ "${NOCTUA_SKIP_SANITIZE:-0}" != "1" ]; then
-  # clang, so that the same tree also builds the LocalizePair request fuzzer (libFuzzer
-  # coverage on every file costs little next to a second sanitized tree of its own).
+  # clang, so that the same tree also builds the LocalizePair request fuzzer (with libFuzzer
+  # coverage on the request-decoding code it fuzzes) instead of a second tree of its own.
   san="$root/build-sanitize"
   echo "== build (clang, ASan + UBSan + fuzzer coverage, torch-free)"
   NOCTUA_BUILD_DIR="$san" "$root/tools/build.sh" -DNOCTUA_WITH_TORCH=OFF -DNOCTUA_SANITIZE=ON \
     -DNOCTUA_BUILD_BENCH=OFF -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_COMPILER="$(command -v clang++)" \
-    -DCMAKE_CXX_FLAGS=-fsanitize=fuzzer-no-link -DNOCTUA_FUZZ=ON
+    -DNOCTUA_FUZZ=ON
   echo "== tests under sanitizers"
   ASAN_OPTIONS="detect_leaks=1:abort_on_error=1" UBSAN_OPTIONS="print_stacktrace=1" \
     run_ctest "$san" "sanitizer build"

@@ -16,6 +16,7 @@ target_link_libraries(noctua_features
   PRIVATE opencv_imgproc opencv_calib3d opencv_features2d)
 target_include_directories(noctua_features SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 noctua_target_warnings(noctua_features)
+noctua_sanitizer_optimize(noctua_features)
 
 if(NOCTUA_WITH_TORCH)
   add_library(noctua_features_torch dense_surf_torch.cc)

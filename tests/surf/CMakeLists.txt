@@ -8,6 +8,7 @@ noctua_add_test(surf_test
           feature_matching_test.cc classical_localizer_test.cc
   LIBS noctua_features noctua_surf_test_scene opencv_imgproc
   TIMEOUT 120)
+noctua_sanitizer_optimize(surf_test)
 
 if(NOCTUA_WITH_TORCH)
   noctua_add_test(surf_torch_test
