@@ -10,6 +10,7 @@
 #include "core/data/loader.h"
 #include "core/data/manifest.h"
 #include "core/data/utias_layout.h"
+#include "core/models/device_name.h"
 #include "core/train/checkpoint.h"
 #include "core/train/figure.h"
 #include "core/train/model_bundle.h"
@@ -50,8 +51,10 @@ int Run(const CommonFlags& common, const FigureFlags& f) {
     if (!trained.ok()) return ReportFatal(kCommand, trained.status().WithContext(f.checkpoint));
     *config = std::move(*trained);
   }
+  StatusOr<at::Device> device = ParseDevice(f.device);
+  if (!device.ok()) return ReportFatal(kCommand, device.status());
   StatusOr<ModelBundle> bundle =
-      CreateModelBundle(*method, *config, at::Device(f.device), /*for_training=*/false, 0);
+      CreateModelBundle(*method, *config, *device, /*for_training=*/false, 0);
   if (!bundle.ok()) return ReportFatal(kCommand, bundle.status());
   if (!f.pretrained_featnet.empty()) {
     if (Status s = LoadPretrainedFeatNet(f.pretrained_featnet, &*bundle); !s.ok()) {

@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   std::string token_file;
   bool no_auth = false;
   std::string verify = "size";
+  bool salvage_journal = false;
   TlsFlags tls;
   AddCommonFlags(&app, &common);
   AddServerFlags(&app, &server_flags);
@@ -35,6 +36,10 @@ int main(int argc, char** argv) {
                  "What to check of a committed checkpoint file: none, size or crc32")
       ->capture_default_str()
       ->check(CLI::IsMember({"none", "size", "crc32"}));
+  app.add_flag("--salvage-journal", salvage_journal,
+               "If the journal is damaged (not merely torn by a crash), start from its whole "
+               "records before the damage and move the damaged file aside; the jobs' changes "
+               "after it are lost");
   AddServerTlsFlags(&app, &tls);
   NOCTUA_CLI_PARSE(app, argc, argv);
 
@@ -45,6 +50,7 @@ int main(int argc, char** argv) {
   }
   CoordinatorOptions options;
   options.store.state_dir = state_dir;
+  options.store.salvage_journal = salvage_journal;
   options.store.verify = verify == "none"    ? CheckpointVerification::kNone
                          : verify == "crc32" ? CheckpointVerification::kCrc32
                                              : CheckpointVerification::kSize;

@@ -34,6 +34,7 @@
 #include "core/data/manifest.h"
 #include "core/data/utias_layout.h"
 #include "core/geometry/path_errors.h"
+#include "core/models/device_name.h"
 #include "core/models/method_registry.h"
 #include "core/train/checkpoint.h"
 #include "core/train/model_bundle.h"
@@ -222,15 +223,10 @@ int Run(const Flags& flags, NoctuaConfig config) {
     val_loader = std::move(*v);
   }
 
-  at::Device device = at::kCPU;
-  try {
-    device = at::Device(flags.device);
-  } catch (const std::exception&) {
-    return fail(InvalidArgumentError(
-        fmt::format("--device {}: not a device (cpu, cuda, cuda:N)", flags.device)));
-  }
+  StatusOr<at::Device> device = ParseDevice(flags.device);
+  if (!device.ok()) return fail(device.status());
   StatusOr<ModelBundle> bundle =
-      CreateModelBundle(*method, config, device, /*for_training=*/true, flags.seed);
+      CreateModelBundle(*method, config, *device, /*for_training=*/true, flags.seed);
   if (!bundle.ok()) return fail(bundle.status());
   if (!flags.init.empty()) {
     StatusOr<Checkpoint> ck = ReadCheckpoint(flags.init);

@@ -12,6 +12,7 @@
 #include "core/data/disparity.h"
 #include "core/data/sha256.h"
 #include "core/models/block_matching.h"
+#include "core/models/device_name.h"
 #include "core/models/device_sync.h"
 #include "core/models/method_registry.h"
 #include "core/models/tensor_checks.h"
@@ -303,12 +304,7 @@ StatusOr<std::unique_ptr<Localizer>> CreateLearnedLocalizer(const LocalizerSpec&
     return InvalidArgumentError(fmt::format("--checkpoint {}: a {} checkpoint, not {}",
                                             spec.checkpoint, ck.meta.method, spec.method));
   }
-  at::Device device = at::kCPU;
-  try {
-    device = at::Device(spec.device);
-  } catch (const std::exception&) {
-    return InvalidArgumentError(fmt::format("--device {}: not a device", spec.device));
-  }
+  NOCTUA_ASSIGN_OR_RETURN(const at::Device device, ParseDevice(spec.device));
   StatusOr<NoctuaConfig> trained = ConfigForCheckpoint(ck, config);
   if (!trained.ok()) return trained.status().WithContext(spec.checkpoint);
   const NoctuaConfig& model_config = *trained;

@@ -18,6 +18,7 @@ if(NOCTUA_WITH_TORCH)
   add_library(noctua_models
     autocast.cc
     device_sync.cc
+    device_name.cc
     recompute.cc
     tensor_checks.cc
     tensor_file.cc

@@ -14,6 +14,7 @@
 #include "core/data/manifest.h"
 #include "core/data/sha256.h"
 #include "core/data/utias_layout.h"
+#include "core/models/device_name.h"
 #include "core/train/model_bundle.h"
 #include "core/train/module_state.h"
 #include "core/train/pair_inference.h"
@@ -28,14 +29,6 @@ using Clock = std::chrono::steady_clock;
 
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
-}
-
-StatusOr<at::Device> ParseDevice(const std::string& name) {
-  try {
-    return at::Device(name);
-  } catch (const std::exception& e) {
-    return InvalidArgumentError(fmt::format("--device {}: not a device (cpu, cuda, cuda:N)", name));
-  }
 }
 
 // Appends JSON lines to the training log.
@@ -105,6 +98,13 @@ StatusOr<std::string> TrainLocal(Method method, const NoctuaConfig& config_in,
         info.name));
   }
   if (opt.out_dir.empty()) return InvalidArgumentError("--out: an output directory is required");
+  if (!std::isfinite(opt.max_seconds) || opt.max_seconds < 0) {
+    return InvalidArgumentError(
+        fmt::format("--max-seconds: {} is not a budget (>= 0 seconds; 0: none)", opt.max_seconds));
+  }
+  if (opt.max_steps < 0) {
+    return InvalidArgumentError(fmt::format("--max-steps: {} is negative", opt.max_steps));
+  }
   NoctuaConfig config = config_in;
   config.data.loader.batch_size = config.train.batch_size;  // one loader batch = one step
   config.data.loader.seed = config.train.seed;

@@ -13,6 +13,7 @@
 #include "core/data/manifest.h"
 #include "core/data/sha256.h"
 #include "core/data/utias_layout.h"
+#include "core/models/device_name.h"
 #include "core/train/checkpoint.h"
 #include "core/train/model_bundle.h"
 #include "core/train/module_state.h"
@@ -218,12 +219,7 @@ StatusOr<std::unique_ptr<DataParallelModel>> CreatePairTrainingModel(
   config.data.loader.workers = 0;  // random access on the worker's thread
   NOCTUA_RETURN_IF_ERROR(config.Validate());
 
-  at::Device device = at::kCPU;
-  try {
-    device = at::Device(opt.device);
-  } catch (const std::exception&) {
-    return InvalidArgumentError(fmt::format("device {}: not a device (cpu, cuda:N)", opt.device));
-  }
+  NOCTUA_ASSIGN_OR_RETURN(const at::Device device, ParseDevice(opt.device, "device"));
 
   const std::string manifest_path =
       opt.manifest.empty() ? opt.data_dir + "/manifest.txt" : opt.manifest;

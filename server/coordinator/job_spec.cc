@@ -29,7 +29,19 @@ bool IsNameChar(char c) {
 
 StatusOr<v1::JobSpec> ValidateJobSpec(const v1::JobSpec& in, JobPlan* plan) {
   v1::JobSpec s = in;
-  if (s.name().size() > 128) return Bad("name", "longer than 128 characters");
+  using L = JobSpecLimits;
+  const auto too_long = [](const char* field, size_t size, size_t limit) {
+    return Bad(field, fmt::format("{} bytes, longer than the limit of {}", size, limit));
+  };
+  if (s.name().size() > L::kName) return too_long("name", s.name().size(), L::kName);
+  if (s.model().size() > L::kModel) return too_long("model", s.model().size(), L::kModel);
+  if (s.config_json().size() > L::kConfigJson) {
+    return too_long("config_json", s.config_json().size(), L::kConfigJson);
+  }
+  if (s.data_path().size() > L::kPath) return too_long("data_path", s.data_path().size(), L::kPath);
+  if (s.checkpoint_dir().size() > L::kPath) {
+    return too_long("checkpoint_dir", s.checkpoint_dir().size(), L::kPath);
+  }
   if (s.model().empty()) return Bad("model", "required (a worker model name, e.g. toy-regression)");
   for (char c : s.model()) {
     if (!IsNameChar(c)) return Bad("model", fmt::format("invalid character in '{}'", s.model()));

@@ -18,6 +18,16 @@ struct JobPlan {
   int64_t seed = 0;
 };
 
+// Upper bounds of a spec's variable-length fields. The spec is journaled before the job
+// exists and read back on every restart, so each field is bounded well below the journal's
+// record limit (Journal::kMaxRecordBytes) instead of only by the RPC's message size.
+struct JobSpecLimits {
+  static constexpr size_t kName = 128;
+  static constexpr size_t kModel = 64;
+  static constexpr size_t kConfigJson = 1 << 20;
+  static constexpr size_t kPath = 4096;  // data_path, checkpoint_dir (PATH_MAX)
+};
+
 // Returns the effective spec (zeros replaced by the documented defaults) and its plan.
 StatusOr<v1::JobSpec> ValidateJobSpec(const v1::JobSpec& spec, JobPlan* plan);
 

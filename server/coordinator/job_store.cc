@@ -64,17 +64,30 @@ StatusOr<std::unique_ptr<JobStore>> JobStore::Open(JobStoreOptions options) {
   if (!options.clock) options.clock = [] { return std::chrono::steady_clock::now(); };
   std::vector<v1::JournalRecord> replay;
   NOCTUA_ASSIGN_OR_RETURN(std::unique_ptr<Journal> journal,
-                          Journal::Open(options.state_dir, &replay));
+                          Journal::Open(options.state_dir, &replay,
+                                        JournalOpenOptions{options.salvage_journal}));
   std::unique_ptr<JobStore> store(new JobStore(std::move(options), std::move(journal)));
   std::lock_guard<std::mutex> lock(store->mu_);
   for (const v1::JournalRecord& r : replay) {
     NOCTUA_RETURN_IF_ERROR(
         store->Apply(r, /*replaying=*/true).WithContext(fmt::format("journal record {}", r.seq())));
   }
-  int resumed = 0;
+  int resumed = 0, finished = 0;
   for (const std::string& id : store->job_order_) {
     Job* job = store->jobs_[id].get();
     if (Terminal(job->state)) continue;
+    // The final commit and SUCCEEDED are two records: a crash (or a failed append) between
+    // them leaves a job whose last step is committed and which no worker will ever train
+    // again. Finish it here instead of waiting for workers forever.
+    if (!job->committed.empty() &&
+        job->committed.back().global_step() == job->plan.schedule.total_steps()) {
+      NOCTUA_RETURN_IF_ERROR(
+          store->SetTerminal(job, v1::JOB_SUCCEEDED,
+                             "finished on restart: its final checkpoint had been committed")
+              .WithContext(id));
+      ++finished;
+      continue;
+    }
     ++resumed;
     job->state = v1::JOB_PENDING;
     store->AddEvent(job, v1::JobEvent::MEMBERSHIP,
@@ -86,8 +99,8 @@ StatusOr<std::unique_ptr<JobStore>> JobStore::Open(JobStoreOptions options) {
                                                   job->committed.back().global_step())));
   }
   if (!replay.empty()) {
-    spdlog::info("state: {} journal records replayed, {} jobs ({} to resume)", replay.size(),
-                 store->jobs_.size(), resumed);
+    spdlog::info("state: {} journal records replayed, {} jobs ({} to resume, {} finished)",
+                 replay.size(), store->jobs_.size(), resumed, finished);
   }
   return store;
 }

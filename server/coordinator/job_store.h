@@ -50,6 +50,9 @@ struct JobStoreOptions {
   // for kSize and kCrc32).
   CheckpointVerification verify = CheckpointVerification::kSize;
   int64_t compact_after_records = 2000;
+  // Start from the whole records before damage in the journal instead of refusing to
+  // (JournalOpenOptions::salvage; --salvage-journal).
+  bool salvage_journal = false;
   // Monotonic time for deadlines and grace periods; tests pass a fake. Wall-clock times in
   // statuses always come from the system clock.
   std::function<std::chrono::steady_clock::time_point()> clock;

@@ -128,6 +128,15 @@ TEST_F(JobStoreTest, MalformedSpecsNameTheField) {
       {[](v1::JobSpec* s) { s->set_config_json("{\"trian\": {}}"); }, "spec.config_json: trian"},
       {[](v1::JobSpec* s) { s->set_config_json("{not json"); }, "spec.config_json"},
       {[](v1::JobSpec* s) { s->set_num_samples(4); }, "train.batch_size"},
+      // Every variable-length field is bounded before anything is journaled.
+      {[](v1::JobSpec* s) { s->set_name(std::string(129, 'n')); }, "spec.name"},
+      {[](v1::JobSpec* s) { s->set_model(std::string(65, 'm')); }, "spec.model"},
+      {[](v1::JobSpec* s) {
+         s->set_config_json("{\"train\": {}}" + std::string(1 << 20, ' '));
+       }, "spec.config_json"},
+      {[](v1::JobSpec* s) { s->set_data_path("/" + std::string(4096, 'd')); }, "spec.data_path"},
+      {[](v1::JobSpec* s) { s->set_checkpoint_dir("/" + std::string(4096, 'c')); },
+       "spec.checkpoint_dir"},
   };
   for (const Case& c : cases) {
     v1::JobSpec spec = Spec(1, 1);
@@ -336,6 +345,45 @@ TEST_F(JobStoreTest, RestartResumesFromTheJournal) {
   EXPECT_EQ(Submit(Spec(1, 1)), "job-000002");
   Reopen();
   EXPECT_EQ(store_->Get(job)->round(), 2);
+}
+
+// Cuts the journal's last record, as a crash right after the one before it would have.
+void DropLastJournalRecord(const std::string& log_path) {
+  std::string data = *ReadFileToString(log_path);
+  size_t pos = 0, last = 0;
+  while (pos + 8 <= data.size()) {
+    uint32_t len = 0;
+    for (int i = 0; i < 4; ++i) len |= static_cast<uint32_t>(static_cast<unsigned char>(data[pos + i])) << (8 * i);
+    last = pos;
+    pos += 8 + len;
+  }
+  ASSERT_EQ(pos, data.size());
+  ASSERT_TRUE(WriteFileAtomic(log_path, data.substr(0, last)).ok());
+}
+
+TEST_F(JobStoreTest, RestartFinishesAJobWhoseFinalCommitWasTheLastRecord) {
+  const std::string job = Submit(Spec(1, 1));
+  ASSERT_EQ(Join("a").outcome(), v1::JoinResponse::ASSIGNED);
+  ASSERT_TRUE(CommitAt(job, "a", 1, 1, 0, 5).ok());
+  ASSERT_TRUE(CommitAt(job, "a", 1, 2, 0, 10, /*final=*/true).ok());
+  ASSERT_EQ(store_->Get(job)->state(), v1::JOB_SUCCEEDED);
+  store_.reset();
+  DropLastJournalRecord(dir_ + "/state/journal.log");  // the SUCCEEDED record
+  Reopen();
+  auto st = store_->Get(job);
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->state(), v1::JOB_SUCCEEDED);
+  EXPECT_NE(st->message().find("finished on restart"), std::string::npos) << st->message();
+  EXPECT_EQ(st->last_checkpoint().global_step(), 10);
+  Reopen();  // and the finish was journaled: it holds without being redone
+  EXPECT_EQ(store_->Get(job)->state(), v1::JOB_SUCCEEDED);
+
+  // A job whose last commit was not the final one still resumes.
+  const std::string other = Submit(Spec(1, 1));
+  ASSERT_EQ(Join("b").outcome(), v1::JoinResponse::ASSIGNED);
+  ASSERT_TRUE(CommitAt(other, "b", 1, 1, 0, 5).ok());
+  Reopen();
+  EXPECT_EQ(store_->Get(other)->state(), v1::JOB_PENDING);
 }
 
 TEST_F(JobStoreTest, CancelAndUnrunnableAndMaxWaitEndJobs) {

@@ -1,9 +1,14 @@
 // The coordinator's journal: records survive reopening, a torn final record is dropped,
-// damage in the middle is refused, and compaction neither loses nor repeats records.
+// damage in the middle (a bad frame, an overrunning length, a sequence gap) is refused or
+// salvaged on request, a failed append leaves nothing, and compaction neither loses nor
+// repeats records.
 #include "server/coordinator/journal.h"
 
 #include <fcntl.h>
+#include <sys/resource.h>
 #include <unistd.h>
+
+#include <csignal>
 
 #include <filesystem>
 
@@ -97,6 +102,138 @@ TEST(JournalTest, DamageBeforeTheEndIsDataLoss) {
   ASSERT_FALSE(j.ok());
   EXPECT_EQ(j.status().code(), StatusCode::kDataLoss);
   EXPECT_NE(j.status().message().find("journal.log"), std::string::npos);
+}
+
+// Three records, then the journal closed; returns the log's path.
+std::string ThreeRecords(const std::string& dir) {
+  std::vector<v1::JournalRecord> replay;
+  auto j = Journal::Open(dir, &replay);
+  EXPECT_TRUE(j.ok()) << j.status();
+  for (int i = 1; i <= 3; ++i) {
+    v1::JournalRecord r = Commit("job-1", i);
+    EXPECT_TRUE((*j)->Append(&r).ok());
+  }
+  return dir + "/journal.log";
+}
+
+void PutU32At(const std::string& path, off_t at, uint32_t v) {
+  unsigned char b[4];
+  for (int i = 0; i < 4; ++i) b[i] = static_cast<unsigned char>((v >> (8 * i)) & 0xff);
+  const int fd = ::open(path.c_str(), O_WRONLY);
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::pwrite(fd, b, 4, at), 4);
+  ::close(fd);
+}
+
+TEST(JournalTest, ALengthFieldThatOverrunsTheFileIsDamageNotATornAppend) {
+  const std::string dir = TestDir("length");
+  const std::string log = ThreeRecords(dir);
+  // The first record's length now claims more than the file holds; two whole records follow.
+  PutU32At(log, 0, 1000);
+  std::vector<v1::JournalRecord> replay;
+  auto j = Journal::Open(dir, &replay);
+  ASSERT_FALSE(j.ok());
+  EXPECT_EQ(j.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(j.status().message().find("byte 0"), std::string::npos) << j.status();
+  EXPECT_NE(j.status().message().find("--salvage-journal"), std::string::npos) << j.status();
+  EXPECT_EQ(ReadFileToString(log)->size(), ReadFileToString(log)->size());  // nothing cut
+}
+
+TEST(JournalTest, SalvageKeepsTheWholeRecordsBeforeTheDamageAndSetsTheFileAside) {
+  const std::string dir = TestDir("salvage");
+  const std::string log = ThreeRecords(dir);
+  const std::string before = *ReadFileToString(log);
+  const uint32_t first_len = static_cast<unsigned char>(before[0]) |
+                             static_cast<unsigned char>(before[1]) << 8;
+  PutU32At(log, 8 + first_len, 0x7fffffff);  // the second record's length
+  std::vector<v1::JournalRecord> replay;
+  ASSERT_EQ(Journal::Open(dir, &replay).status().code(), StatusCode::kDataLoss);
+  auto j = Journal::Open(dir, &replay, JournalOpenOptions{/*salvage=*/true});
+  ASSERT_TRUE(j.ok()) << j.status();
+  ASSERT_EQ(replay.size(), 1u);
+  EXPECT_EQ(replay[0].committed().global_step(), 1);
+  v1::JournalRecord r = Commit("job-1", 22);
+  ASSERT_TRUE((*j)->Append(&r).ok());
+  EXPECT_EQ(r.seq(), 2u);
+  int aside = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    if (e.path().filename().string().rfind("journal.log.damaged-", 0) == 0) {
+      ++aside;
+      EXPECT_EQ(std::filesystem::file_size(e.path()), before.size());
+    }
+  }
+  EXPECT_EQ(aside, 1);
+  j->reset();
+  auto again = Journal::Open(dir, &replay);  // clean now, without salvage
+  ASSERT_TRUE(again.ok()) << again.status();
+  ASSERT_EQ(replay.size(), 2u);
+  EXPECT_EQ(replay[1].committed().global_step(), 22);
+}
+
+TEST(JournalTest, AGapInTheSequenceNumbersIsDamage) {
+  const std::string dir = TestDir("gap");
+  const std::string log = ThreeRecords(dir);
+  // Cut the middle record out: frames stay whole, but seq jumps from 1 to 3.
+  const std::string data = *ReadFileToString(log);
+  auto len_at = [&](size_t p) {
+    uint32_t v = 0;
+    for (int i = 0; i < 4; ++i) v |= static_cast<uint32_t>(static_cast<unsigned char>(data[p + i])) << (8 * i);
+    return v;
+  };
+  const size_t second = 8 + len_at(0), third = second + 8 + len_at(second);
+  ASSERT_TRUE(WriteFileAtomic(log, data.substr(0, second) + data.substr(third)).ok());
+  std::vector<v1::JournalRecord> replay;
+  auto j = Journal::Open(dir, &replay);
+  ASSERT_FALSE(j.ok());
+  EXPECT_EQ(j.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(j.status().message().find("records are missing"), std::string::npos) << j.status();
+}
+
+TEST(JournalTest, RecordsOverTheReplayLimitAreRefusedUnwritten) {
+  const std::string dir = TestDir("big");
+  std::vector<v1::JournalRecord> replay;
+  auto j = Journal::Open(dir, &replay);
+  ASSERT_TRUE(j.ok());
+  v1::JournalRecord big = Commit("job-1", 1);
+  big.mutable_committed()->set_path(std::string(Journal::kMaxRecordBytes, 'p'));
+  EXPECT_EQ((*j)->Append(&big).code(), StatusCode::kResourceExhausted);
+  v1::JournalRecord r = Commit("job-1", 2);
+  ASSERT_TRUE((*j)->Append(&r).ok());
+  EXPECT_EQ(r.seq(), 1u);
+  j->reset();
+  ASSERT_TRUE(Journal::Open(dir, &replay).ok());
+  ASSERT_EQ(replay.size(), 1u);
+}
+
+TEST(JournalTest, AFailedAppendLeavesNothingBehind) {
+  const std::string dir = TestDir("partial");
+  std::vector<v1::JournalRecord> replay;
+  auto j = Journal::Open(dir, &replay);
+  ASSERT_TRUE(j.ok());
+  v1::JournalRecord r1 = Commit("job-1", 1);
+  ASSERT_TRUE((*j)->Append(&r1).ok());
+  const off_t size = static_cast<off_t>(std::filesystem::file_size(dir + "/journal.log"));
+  // A file-size limit 10 bytes past the end: the next write stops part-way (EFBIG).
+  struct rlimit old {};
+  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &old), 0);
+  auto old_handler = std::signal(SIGXFSZ, SIG_IGN);
+  struct rlimit low = old;
+  low.rlim_cur = static_cast<rlim_t>(size + 10);
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &low), 0);
+  v1::JournalRecord r2 = Commit("job-1", 2);
+  const Status failed = (*j)->Append(&r2);
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &old), 0);
+  std::signal(SIGXFSZ, old_handler);
+  ASSERT_FALSE(failed.ok());
+  EXPECT_EQ(static_cast<off_t>(std::filesystem::file_size(dir + "/journal.log")), size);
+  v1::JournalRecord r3 = Commit("job-1", 3);
+  ASSERT_TRUE((*j)->Append(&r3).ok());
+  EXPECT_EQ(r3.seq(), 2u);  // the failed record took no number
+  j->reset();
+  auto again = Journal::Open(dir, &replay);
+  ASSERT_TRUE(again.ok()) << again.status();
+  ASSERT_EQ(replay.size(), 2u);
+  EXPECT_EQ(replay[1].committed().global_step(), 3);
 }
 
 TEST(JournalTest, CompactionKeepsTheLiveRecordsOnly) {

@@ -167,6 +167,25 @@ TEST(StereoRefineTest, PredictsTheSpreadOfItsOwnEstimates) {
   }
 }
 
+TEST(StereoRefineTest, LeavesOutSourcePointsBehindTheCameraAtTheInitialPose) {
+  Scene s = MakeScene(11, 30, 0.0);
+  // Two wrong matches whose source points the true pose puts behind the camera.
+  s.P.col(4) = Eigen::Vector3d(0.5, 0.1, -6.0);
+  s.P.col(9) = Eigen::Vector3d(-1.0, 0.3, -20.0);
+  StatusOr<StereoRefinement> r =
+      RefinePoseStereo(s.P, s.Q, s.w, s.all, s.camera.calibration(), s.T, 20);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->used, 28);
+  // Noise-free otherwise: the 28 remaining correspondences hold the true pose exactly.
+  EXPECT_LT((r->T.translation() - s.T.translation()).norm(), 1e-6);
+  EXPECT_LT(r->rms_px, 1e-6);
+  // All but two behind: too few remain.
+  for (int i = 2; i < 30; ++i) s.P.col(i) = Eigen::Vector3d(0, 0, -5.0 - i);
+  EXPECT_EQ(RefinePoseStereo(s.P, s.Q, s.w, s.all, s.camera.calibration(), s.T, 20)
+                .status().code(),
+            StatusCode::kFailedPrecondition);
+}
+
 TEST(StereoRefineTest, RefusesTooFewAndDegenerateSets) {
   Scene s = MakeScene(3, 10, 0.0);
   const StereoCalibration& c = s.camera.calibration();

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <fstream>
 #include <set>
 #include <string>
@@ -294,6 +295,35 @@ TEST(LocalTrainerTest, TransNetAfterFeatNetTakesItsFeatNetStageFromThePretrained
     EXPECT_NE(line.find("\"stage\":1"), std::string::npos) << line;
   }
   EXPECT_EQ(lines, 2);
+}
+
+TEST(LocalTrainerTest, RefusesBudgetsThatAreNotBudgetsBeforeTouchingAnything) {
+  Fixture f = Load();
+  const auto& tiny = GetTinyDataset();
+  const std::string dir = ::testing::TempDir() + "/noctua-bad-budget";
+  std::filesystem::remove_all(dir);
+  LocalTrainOptions o;
+  o.data_dir = tiny.root;
+  o.manifest = tiny.manifest;
+  o.out_dir = dir;
+  for (double s : {-1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    o.max_seconds = s;
+    StatusOr<std::string> r = TrainLocal(Method::kFeatNet, f.config, o, {});
+    ASSERT_FALSE(r.ok()) << s;
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(r.status().message().find("--max-seconds"), std::string::npos) << r.status();
+  }
+  o.max_seconds = 0;
+  o.max_steps = -3;
+  StatusOr<std::string> r = TrainLocal(Method::kFeatNet, f.config, o, {});
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("--max-steps"), std::string::npos) << r.status();
+  o.max_steps = 0;
+  o.device = "cuda:99";
+  r = TrainLocal(Method::kFeatNet, f.config, o, {});
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kFailedPrecondition) << r.status();
+  EXPECT_FALSE(std::filesystem::exists(dir)) << "a refused run created its output directory";
 }
 
 // A map keyframe's features computed once (InferSourceFeatures) and reused give exactly the

@@ -23,15 +23,12 @@ device="${NOCTUA_RESULTS_DEVICE:-cuda:0}"
 mkdir -p "$out"
 world="$res/world-A"
 bench="$pre/bench/learning_curve"
-[ -x "$bench" ] || [ ! -f "$root/.gpu/prebuilt.tar.xz" ] ||
-  { mkdir -p "$pre" && tar -C "$pre" -xJf "$root/.gpu/prebuilt.tar.xz"; }
+. "$root/tools/gpu/prebuilt-env.sh"
+prebuilt_unpack || exit 1
 [ -x "$bench" ] || { echo "learning-prebuilt: no $bench (tools/gpu/prebuild.sh)" >&2; exit 1; }
 [ -f "$world/manifest.txt" ] ||
   { echo "learning-prebuilt: no $world (the first call of results-prebuilt.sh renders it)" >&2; exit 1; }
-if [ "$device" != cpu ]; then
-  torch_lib="$(python3 -c 'import os, torch; print(os.path.join(os.path.dirname(torch.__file__), "lib"))')"
-  export LD_LIBRARY_PATH="$pre/lib:/opt/sys/usr/lib/x86_64-linux-gnu:$torch_lib:${LD_LIBRARY_PATH:-}"
-fi
+prebuilt_library_path || exit 1
 for m in featnet joint; do
   rm -f "$out/curve-$m.jsonl"
   timeout --signal=TERM --kill-after=10 "$seconds" "$bench" --config "$res/config-A.json" \

@@ -6,8 +6,9 @@
 #
 # Each call does what is not done yet and stops DEADLINE_S seconds (default 560) after it
 # started, packing what exists into OUT_DIR:
-#   1. unpacks .gpu/prebuilt.tar.xz and the photographs of .gpu/extra.tgz (once per machine;
-#      carry both);
+#   1. unpacks .gpu/prebuilt.tar.xz, the photographs of .gpu/extra.tgz and the ImageNet
+#      VGG16 of .gpu/vgg16_half.npz (tools/gpu/vgg16_half.py pack; once per machine; carry
+#      all three: without the last the networks start from seeded random weights);
 #   2. renders the two worlds of tools/results/run.sh --scale gpu on the CPU cores;
 #   3. trains featnet, joint and transnet-surf side by side on the GPU, TRAIN_S seconds each
 #      (default: what the deadline leaves after the evaluations), while SURF, SIFT and ORB are
@@ -26,6 +27,7 @@ t0=$(date +%s)
 pre="${NOCTUA_PREBUILT_DIR:-/root/p}" res="${NOCTUA_RESULTS_DIR:-/root/results-gpu}"
 device="${NOCTUA_RESULTS_DEVICE:-cuda:0}" scale="${NOCTUA_RESULTS_SCALE:-gpu}"
 mkdir -p "$out" "$res/logs"
+. "$root/tools/gpu/prebuilt-env.sh"
 elapsed() { echo $(( $(date +%s) - t0 )); }
 left() { echo $(( deadline - $(elapsed) - 25 )); }
 # run.sh and noctua train read 0 or less as "no limit": a phase the deadline has no room for
@@ -37,14 +39,7 @@ room() {  # room SECONDS WHAT
 log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
 
 {
-  if [ ! -x "$pre/bin/noctua" ]; then
-    if [ -f "$root/.gpu/prebuilt.tar.xz" ]; then
-      mkdir -p "$pre" && tar -C "$pre" -xJf "$root/.gpu/prebuilt.tar.xz" ||
-        { log "cannot unpack .gpu/prebuilt.tar.xz"; exit 1; }
-    else
-      log "no $pre/bin/noctua and no .gpu/prebuilt.tar.xz (tools/gpu/prebuild.sh)"; exit 1
-    fi
-  fi
+  prebuilt_unpack || exit 1
   # World A's photographs (run.sh looks for them under /opt/sys/photos where the Debian
   # packages are missing): without them it would render procedural textures only.
   if [ ! -d /opt/sys/photos ] && [ -f "$root/.gpu/extra.tgz" ]; then
@@ -53,9 +48,15 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
   fi
   if [ "$device" != cpu ]; then
     log "card: $(nvidia-smi --query-gpu=name,memory.total --format=csv,noheader)"
-    torch_lib="$(python3 -c 'import os, torch; print(os.path.join(os.path.dirname(torch.__file__), "lib"))')"
-    export LD_LIBRARY_PATH="$pre/lib:/opt/sys/usr/lib/x86_64-linux-gnu:$torch_lib:${LD_LIBRARY_PATH:-}"
   fi
+  prebuilt_library_path || exit 1
+  vgg="$res/vgg16_imagenet.ntf"
+  if [ ! -f "$vgg" ] && [ -f "$root/.gpu/vgg16_half.npz" ]; then
+    py=python3; "$py" -c 'import numpy, torch' 2>/dev/null || py=/usr/bin/python3
+    "$py" "$root/tools/gpu/vgg16_half.py" unpack "$root/.gpu/vgg16_half.npz" "$vgg" ||
+      log "cannot unpack .gpu/vgg16_half.npz: seeded random VGG16"
+  fi
+  if [ -f "$vgg" ]; then export NOCTUA_VGG16_WEIGHTS="$vgg"; log "VGG16: ImageNet ($vgg)"; fi
   export NCCL_NVLS_ENABLE=0 TORCH_SYMM_MEM_DISABLE_MULTICAST=1 NVSHMEM_DISABLE_NVLS=1
   R=(env NOCTUA_BIN="$pre/bin" bash "$root/tools/results/run.sh" --scale "$scale" --out "$res"
      --device "$device")
@@ -95,7 +96,7 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
   done
   [ "$device" != cpu ] && nvidia-smi --query-gpu=memory.used,utilization.gpu --format=csv,noheader
 } > "$out/progress.txt" 2>&1
-tar -C "$res" -czf "$out/results.tgz" --exclude='*.ckpt' --exclude='world-*/run_*' \
+tar -C "$res" -czf "$out/results.tgz" --exclude='*.ckpt' --exclude='*.ntf' --exclude='world-*/run_*' \
   --exclude='cache-*' . 2>/dev/null
 ls -la "$out" >> "$out/progress.txt"
 tail -n 60 "$out/progress.txt"

@@ -3,7 +3,7 @@
 #
 #   tools/results/run.sh --scale smoke|small|gpu --out DIR [--device cpu|cuda:0]
 #       [--phases data,train,eval,figures,report] [--jobs N] [--steps S] [--deadline-s T]
-#       [--only METHOD,...] [--eval-pairs N] [--train-seconds S]
+#       [--only METHOD,...] [--eval-pairs N] [--train-seconds S] [--vgg-weights FILE]
 #
 # World A (seed 11) supplies the training pairs and its own held-out test runs; world B
 # (seed 29, procedural textures only, LED street lamps, other densities and sky) is never
@@ -24,11 +24,13 @@
 # random), for a scale whose full test split does not fit the time at hand.
 # --train-seconds S gives every trained stage a wall-clock budget (noctua train --max-seconds):
 # it ends after the step that passes S and writes its checkpoint (0: steps only).
+# --vgg-weights FILE: ImageNet VGG16 (tools/fetch_vgg16.sh; default $NOCTUA_VGG16_WEIGHTS) for
+# the loss network and the FeatNet encoder's start; without it both use the seeded fallback.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 bin="${NOCTUA_BIN:-$root/build/bin}"
 scale="" out="" device=cpu phases="data,train,eval,figures,report" jobs=1 steps="" deadline=0
-only="" eval_pairs="" train_seconds=""
+only="" eval_pairs="" train_seconds="" vgg_weights="${NOCTUA_VGG16_WEIGHTS:-}"
 while [ $# -gt 0 ]; do
   case "$1" in
     --scale) scale="$2"; shift 2 ;;
@@ -41,6 +43,7 @@ while [ $# -gt 0 ]; do
     --only) only="$2"; shift 2 ;;
     --eval-pairs) eval_pairs="$2"; shift 2 ;;
     --train-seconds) train_seconds="$2"; shift 2 ;;
+    --vgg-weights) vgg_weights="$2"; shift 2 ;;
     -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
     *) echo "results: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
@@ -83,6 +86,14 @@ if [ ! -d "$opencv_dir" ] && [ -d /opt/sys/photos/opencv ]; then
   opencv_dir=/opt/sys/photos/opencv skimage_dir=/opt/sys/photos/skimage
 fi
 [ -d "$opencv_dir" ] || { photos=false; echo "results: no texture photographs: world A is procedural" >&2; }
+models_json=""
+if [ -n "$vgg_weights" ]; then
+  [ -f "$vgg_weights" ] || { echo "results: --vgg-weights $vgg_weights does not exist" >&2; exit 2; }
+  models_json=", \"models\": {\"vgg\": {\"weights\": \"$(cd "$(dirname "$vgg_weights")" && pwd)/$(basename "$vgg_weights")\"}}"
+  echo "results: ImageNet VGG16 from $vgg_weights"
+else
+  echo "results: no --vgg-weights: the loss network and FeatNet's encoder start from seeded random weights" >&2
+fi
 seq_csv() { seq -s, "$1" "$2"; }
 
 mkdir -p "$out"/{logs,train,eval,figures}
@@ -131,7 +142,7 @@ write_configs() {
   "data": {"pairs": {"train_pairs": $train_pairs, "test_pairs": $test_pairs, "seed": 1,
                      "query_runs": [$(seq_csv 1 $((a_runs - 1)))], "test_runs": [$a_test]},
            "loader": {"workers": $loader_workers, "disparity_cache": "$out/cache-A"}},
-  "train": {"batch_size": $batch, "learning_rate": $lr, "seed": 1, "epochs": 1000$train_extra}
+  "train": {"batch_size": $batch, "learning_rate": $lr, "seed": 1, "epochs": 1000$train_extra}$models_json
 }
 EOF
   cat > "$out/config-B.json" <<EOF
@@ -148,7 +159,7 @@ EOF
                          "max_cloudiness": 0.35}},
   "data": {"pairs": {"train_pairs": 0, "test_pairs": $b_test_pairs, "seed": 2,
                      "query_runs": [$(seq_csv 1 $((b_runs - 1)))],
-                     "test_runs": [$(seq_csv 1 $((b_runs - 1)))]}}
+                     "test_runs": [$(seq_csv 1 $((b_runs - 1)))]}}$models_json
 }
 EOF
 }
@@ -221,7 +232,8 @@ if has eval; then
   drain || rc=1
 fi
 if has figures; then
-  for m in joint transnet-after-featnet featnet; do
+  figure_methods=(joint transnet-after-featnet featnet)
+  for m in "${figure_methods[@]}"; do
     ck="$out/train/$m/$m.ckpt"
     wanted "$m" || continue
     [ -f "$ck" ] || continue
@@ -234,7 +246,7 @@ if has figures; then
     done
   done
   drain || rc=1
-  for m in joint transnet-after-featnet featnet; do for wd in A B; do
+  for m in "${figure_methods[@]}"; do for wd in A B; do
     for f in "$out/figures/$m-$wd/figure4-$m-"*.png; do
       [ -f "$f" ] && mv "$f" "$out/figures/$(basename "${f%.png}" | sed "s/figure4-$m-/figure4-$m-$wd-/").png"
     done
