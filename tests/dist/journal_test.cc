@@ -130,13 +130,14 @@ TEST(JournalTest, ALengthFieldThatOverrunsTheFileIsDamageNotATornAppend) {
   const std::string log = ThreeRecords(dir);
   // The first record's length now claims more than the file holds; two whole records follow.
   PutU32At(log, 0, 1000);
+  const std::string damaged = *ReadFileToString(log);
   std::vector<v1::JournalRecord> replay;
   auto j = Journal::Open(dir, &replay);
   ASSERT_FALSE(j.ok());
   EXPECT_EQ(j.status().code(), StatusCode::kDataLoss);
   EXPECT_NE(j.status().message().find("byte 0"), std::string::npos) << j.status();
   EXPECT_NE(j.status().message().find("--salvage-journal"), std::string::npos) << j.status();
-  EXPECT_EQ(ReadFileToString(log)->size(), ReadFileToString(log)->size());  // nothing cut
+  EXPECT_EQ(*ReadFileToString(log), damaged);  // refused, not truncated as a torn append
 }
 
 TEST(JournalTest, SalvageKeepsTheWholeRecordsBeforeTheDamageAndSetsTheFileAside) {
