@@ -116,6 +116,13 @@ std::string ThreeRecords(const std::string& dir) {
   return dir + "/journal.log";
 }
 
+// The little-endian u32 at `at` of `data` (a frame's length field).
+uint32_t U32At(const std::string& data, size_t at) {
+  uint32_t v = 0;
+  for (int i = 0; i < 4; ++i) v |= static_cast<uint32_t>(static_cast<unsigned char>(data[at + i])) << (8 * i);
+  return v;
+}
+
 void PutU32At(const std::string& path, off_t at, uint32_t v) {
   unsigned char b[4];
   for (int i = 0; i < 4; ++i) b[i] = static_cast<unsigned char>((v >> (8 * i)) & 0xff);
@@ -144,9 +151,7 @@ TEST(JournalTest, SalvageKeepsTheWholeRecordsBeforeTheDamageAndSetsTheFileAside)
   const std::string dir = TestDir("salvage");
   const std::string log = ThreeRecords(dir);
   const std::string before = *ReadFileToString(log);
-  const uint32_t first_len = static_cast<unsigned char>(before[0]) |
-                             static_cast<unsigned char>(before[1]) << 8;
-  PutU32At(log, 8 + first_len, 0x7fffffff);  // the second record's length
+  PutU32At(log, 8 + U32At(before, 0), 0x7fffffff);  // the second record's length
   std::vector<v1::JournalRecord> replay;
   ASSERT_EQ(Journal::Open(dir, &replay).status().code(), StatusCode::kDataLoss);
   auto j = Journal::Open(dir, &replay, JournalOpenOptions{/*salvage=*/true});
@@ -176,12 +181,7 @@ TEST(JournalTest, AGapInTheSequenceNumbersIsDamage) {
   const std::string log = ThreeRecords(dir);
   // Cut the middle record out: frames stay whole, but seq jumps from 1 to 3.
   const std::string data = *ReadFileToString(log);
-  auto len_at = [&](size_t p) {
-    uint32_t v = 0;
-    for (int i = 0; i < 4; ++i) v |= static_cast<uint32_t>(static_cast<unsigned char>(data[p + i])) << (8 * i);
-    return v;
-  };
-  const size_t second = 8 + len_at(0), third = second + 8 + len_at(second);
+  const size_t second = 8 + U32At(data, 0), third = second + 8 + U32At(data, second);
   ASSERT_TRUE(WriteFileAtomic(log, data.substr(0, second) + data.substr(third)).ok());
   std::vector<v1::JournalRecord> replay;
   auto j = Journal::Open(dir, &replay);
