@@ -99,6 +99,13 @@ Status LoadModuleState(const std::string& prefix, const Checkpoint& checkpoint,
   return Status::Ok();
 }
 
+int64_t AdamSteps(const torch::optim::Adam& optimizer, const at::Tensor& param) {
+  const auto& state = optimizer.state();
+  auto it = state.find(StateKey(state, param));
+  if (it == state.end()) return 0;
+  return static_cast<const torch::optim::AdamParamState&>(*it->second).step();
+}
+
 void SaveAdamState(const torch::optim::Adam& optimizer, const std::string& prefix,
                    Checkpoint* checkpoint) {
   const auto& groups = optimizer.param_groups();

@@ -26,6 +26,10 @@ Status LoadModuleState(const std::string& prefix, const Checkpoint& checkpoint,
 // True when the checkpoint holds any tensor under "<prefix>.".
 bool HasModuleState(const std::string& prefix, const Checkpoint& checkpoint);
 
+// How many updates `optimizer` has applied to `param` (its state's step count; 0 before the
+// first, or for a parameter it does not hold). Restored with the rest by LoadAdamState.
+int64_t AdamSteps(const torch::optim::Adam& optimizer, const at::Tensor& param);
+
 // Adam moments and step counts, keyed by the position of each parameter in the optimiser's
 // parameter groups ("<prefix>.<group>.<index>.exp_avg", ...).
 void SaveAdamState(const torch::optim::Adam& optimizer, const std::string& prefix,

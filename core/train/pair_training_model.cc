@@ -53,6 +53,9 @@ class PairTrainingModel final : public DataParallelModel {
   Status Init() {
     NOCTUA_ASSIGN_OR_RETURN(trainer_, StageTrainer::Create(&bundle_, stage_, config_));
     loss_names_ = StageLossNames(trainer_->stage_info());
+    if (trainer_->HasTransNetWarmup()) {
+      loss_names_.insert(loss_names_.end() - 2, "transnet_warmup");
+    }
     return Status::Ok();
   }
 

@@ -43,6 +43,9 @@ Status TrainOptions::Validate() const {
   if (keypoint_only_epochs < 0) {
     return InvalidArgumentError("train.keypoint_only_epochs: must be >= 0");
   }
+  if (transnet_warmup_steps < 0) {
+    return InvalidArgumentError("train.transnet_warmup_steps: must be >= 0");
+  }
   if (!std::isfinite(outlier_tolerance) || outlier_tolerance <= 0) {
     return InvalidArgumentError("train.outlier_tolerance: must be finite and > 0");
   }
@@ -68,6 +71,9 @@ void TrainOptions::VisitFields(FieldVisitor& v) {
   v.Field("grad_clip_norm", grad_clip_norm, "clip the gradient norm to this (0: off)");
   v.Field("keypoint_only_epochs", keypoint_only_epochs,
           "warm-up epochs with the keypoint loss only");
+  v.Field("transnet_warmup_steps", transnet_warmup_steps,
+          "first steps of a stage that trains TransNet: L1 to the target with its source's "
+          "brightness and contrast only (0: the paper's random start)");
   v.Field("outlier_tolerance", outlier_tolerance,
           "ground-truth outlier rejection tolerance, in the unit of models.outlier_check "
           "(stereo, 2d: pixels; planar, 3d: metres; the public code: planar 3.0)");

@@ -32,6 +32,11 @@ struct TrainOptions {
   int batch_size = 2;             // pairs per optimiser step (global, across workers)
   double grad_clip_norm = 2.0;    // 0 disables clipping
   int keypoint_only_epochs = 0;   // public warm-up: pose loss switched on after these
+  // A stage that trains TransNet first spends this many optimiser steps teaching it to pass
+  // the target image through with its source's brightness and contrast (an L1 loss; see
+  // StageTrainer), so that the rest of the stage starts where raw images would put FeatNet,
+  // not behind a random TransNet's garbled picture. Not in the paper; 0: its random start.
+  int transnet_warmup_steps = 0;
   double outlier_tolerance = 3.0; // training outlier rejection: planar vehicle-frame error (m)
   int min_inliers = 6;            // fewer ground-truth inliers: the pair is skipped
   // models.keypoint_supervision "visible": a true correspondence counts as unoccluded where

@@ -9,6 +9,7 @@
 #include "core/features/dense_surf_torch.h"
 #include "core/models/autocast.h"
 #include "core/models/pair_pipeline.h"
+#include "core/train/module_state.h"
 
 namespace noctua {
 namespace {
@@ -18,6 +19,21 @@ void SetRequiresGrad(const std::vector<at::Tensor>& params, bool on) {
     at::Tensor t = p;
     t.set_requires_grad(on);
   }
+}
+
+// `image` (B, 3, H, W) with each image's brightness and contrast (mean and standard deviation
+// over its channels and pixels) replaced by those of the same image of `like`, in [0, 1].
+// TransNet cannot do better than this: instance norm after its first convolution makes its
+// output blind to its input's brightness and contrast.
+at::Tensor WithBrightnessOf(const at::Tensor& image, const at::Tensor& like) {
+  auto stats = [](const at::Tensor& x) {
+    const at::Tensor flat = x.flatten(1);
+    return std::make_pair(flat.mean(1).view({-1, 1, 1, 1}),
+                          flat.std(1, /*unbiased=*/false).view({-1, 1, 1, 1}));
+  };
+  const auto [m, s] = stats(image);
+  const auto [m_like, s_like] = stats(like);
+  return ((image - m) / (s + 1e-6) * s_like + m_like).clamp(0, 1);
 }
 
 }  // namespace
@@ -74,8 +90,21 @@ StageTrainer::StageTrainer(ModelBundle* bundle, int stage, const TrainingStage& 
 
 void StageTrainer::ZeroGrad() { optimizer_->zero_grad(); }
 
+bool StageTrainer::HasTransNetWarmup() const {
+  return config_.train.transnet_warmup_steps > 0 && info_.train_transform && bundle_->transnet;
+}
+
+bool StageTrainer::InTransNetWarmup() const {
+  if (!HasTransNetWarmup()) return false;
+  const std::vector<at::Tensor> p = bundle_->transnet->parameters();
+  return !p.empty() && AdamSteps(*optimizer_, p[0]) < config_.train.transnet_warmup_steps;
+}
+
 void StageTrainer::Step(double gradient_scale) {
   torch::NoGradGuard no_grad;
+  if (InTransNetWarmup() && info_.train_featnet && bundle_->featnet) {
+    for (at::Tensor& p : bundle_->featnet->parameters()) p.mutable_grad() = at::Tensor();
+  }
   if (gradient_scale != 1.0) {
     for (at::Tensor& p : params_) {
       if (p.grad().defined()) p.mutable_grad().mul_(gradient_scale);
@@ -87,8 +116,32 @@ void StageTrainer::Step(double gradient_scale) {
   optimizer_->step();
 }
 
+StatusOr<StepLosses> StageTrainer::WarmupForwardBackward(const PairBatch& batch,
+                                                         double loss_scale) {
+  const at::Device dev = bundle_->device;
+  const at::Tensor src = batch.source_left.to(dev);
+  const at::Tensor tgt = batch.target_left.to(dev);
+  bundle_->SetTraining(true);
+  std::optional<AutocastScope> bf16;
+  if (config_.train.precision == "bf16" && dev.is_cuda()) bf16.emplace(true);
+  const at::Tensor out = bundle_->transnet->forward(tgt);
+  bf16.reset();
+  const at::Tensor loss = (out.to(at::kFloat) - WithBrightnessOf(tgt, src)).abs().mean();
+  StepLosses result;
+  result.pairs = src.size(0);
+  result.total = loss.item<double>();
+  result.terms["transnet_warmup"] = result.total;
+  if (!std::isfinite(result.total)) {
+    return InternalError(fmt::format("non-finite TransNet warm-up loss {}", result.total));
+  }
+  (loss_scale == 1.0 ? loss : loss * loss_scale).backward();
+  result.has_gradient = true;
+  return result;
+}
+
 StatusOr<StepLosses> StageTrainer::ForwardBackward(const PairBatch& batch, bool pose_enabled,
                                                    double loss_scale) {
+  if (InTransNetWarmup()) return WarmupForwardBackward(batch, loss_scale);
   const at::Device dev = bundle_->device;
   const LossSet& L = info_.losses;
   const bool features = L.pose || L.keypoint;

@@ -48,8 +48,18 @@ class StageTrainer {
   StatusOr<StepLosses> ForwardBackward(const PairBatch& batch, bool pose_enabled,
                                        double loss_scale = 1.0);
   // Scales the accumulated gradients (1 / micro-batches), clips their norm and steps Adam.
+  // In the TransNet warm-up only TransNet moves: the other parameters' gradients are dropped
+  // so that Adam's moments and step counts for them start with the stage's real losses.
   void Step(double gradient_scale = 1.0);
   void ZeroGrad();
+
+  // True during the first train.transnet_warmup_steps steps of a stage that trains TransNet:
+  // ForwardBackward then computes only the warm-up's L1 loss ("transnet_warmup": TransNet's
+  // output against the target with the source's brightness and contrast). Counted by Adam's
+  // steps on TransNet's parameters, so a resumed stage continues where it stopped.
+  bool InTransNetWarmup() const;
+  // Whether this stage has that warm-up at all (configured, and the stage trains TransNet).
+  bool HasTransNetWarmup() const;
 
   int stage() const { return stage_; }
   const TrainingStage& stage_info() const { return info_; }
@@ -59,6 +69,7 @@ class StageTrainer {
  private:
   StageTrainer(ModelBundle* bundle, int stage, const TrainingStage& info,
                const NoctuaConfig& config);
+  StatusOr<StepLosses> WarmupForwardBackward(const PairBatch& batch, double loss_scale);
 
   ModelBundle* bundle_;
   int stage_;

@@ -2,6 +2,7 @@
 // exactly the parameters its stage trains; a short seeded FeatNet training lowers the pose
 // error of the pairs it trains on; a trained bundle round-trips through a checkpoint bit for
 // bit.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -131,6 +132,105 @@ TEST(TrainingModesTest, EveryModeStepsWithFiniteLossesAndMovesOnlyItsParameters)
       }
     }
   }
+}
+
+// The TransNet warm-up (train.transnet_warmup_steps): its loss is the L1 distance between
+// TransNet's output and the target with its source's brightness and contrast (computed here
+// pixel by pixel in double), only TransNet moves (FeatNet's Adam state stays empty), and the
+// count survives a resume through the Adam state.
+TEST(TrainingModesTest, TransNetWarmupTeachesTheBrightnessMatchedTargetAndMovesOnlyTransNet) {
+  Fixture f = Load();
+  f.config.train.transnet_warmup_steps = 2;
+  f.config.train.outlier_tolerance = 1000.0;  // as above: the mechanics, not the matching
+  f.config.train.min_inliers = 3;
+  LoaderOptions lo = f.config.data.loader;
+  lo.batch_size = 2;
+  auto loader = PairLoader::Create(f.dataset, f.manifest.train, lo, f.config.data.sgbm);
+  ASSERT_TRUE(loader.ok()) << loader.status();
+  (*loader)->StartEpoch(0);
+  auto batch = (*loader)->Next();
+  ASSERT_TRUE(batch.ok() && batch->has_value()) << batch.status();
+  const PairBatch& b = **batch;
+  StatusOr<ModelBundle> bundle = CreateModelBundle(Method::kJoint, f.config, at::kCPU, true, 3);
+  ASSERT_TRUE(bundle.ok()) << bundle.status();
+  auto t = StageTrainer::Create(&*bundle, 0, f.config);
+  ASSERT_TRUE(t.ok()) << t.status();
+  ASSERT_TRUE((*t)->HasTransNetWarmup());
+  ASSERT_TRUE((*t)->InTransNetWarmup());
+
+  // The expected loss before the first step.
+  at::Tensor out;
+  {
+    torch::NoGradGuard ng;
+    bundle->SetTraining(true);
+    out = bundle->transnet->forward(b.target_left).to(at::kDouble).contiguous();
+  }
+  const at::Tensor src = b.source_left.to(at::kDouble).contiguous();
+  const at::Tensor tgt = b.target_left.to(at::kDouble).contiguous();
+  const int64_t n = tgt[0].numel();
+  double l1 = 0;
+  for (int64_t i = 0; i < tgt.size(0); ++i) {
+    const double* x = tgt[i].data_ptr<double>();
+    const double* y = src[i].data_ptr<double>();
+    const double* o = out[i].data_ptr<double>();
+    double mx = 0, my = 0, vx = 0, vy = 0;
+    for (int64_t k = 0; k < n; ++k) mx += x[k], my += y[k];
+    mx /= n, my /= n;
+    for (int64_t k = 0; k < n; ++k) vx += (x[k] - mx) * (x[k] - mx), vy += (y[k] - my) * (y[k] - my);
+    const double sx = std::sqrt(vx / n), sy = std::sqrt(vy / n);
+    for (int64_t k = 0; k < n; ++k) {
+      const double goal = std::clamp((x[k] - mx) / sx * sy + my, 0.0, 1.0);
+      l1 += std::abs(o[k] - goal);
+    }
+  }
+  l1 /= static_cast<double>(n * tgt.size(0));
+
+  const std::vector<at::Tensor> featnet = bundle->featnet->parameters();
+  const std::vector<at::Tensor> transnet = bundle->transnet->parameters();
+  const std::vector<at::Tensor> featnet_before = Snapshot(featnet);
+  const std::vector<at::Tensor> transnet_before = Snapshot(transnet);
+  (*t)->ZeroGrad();
+  StatusOr<StepLosses> l = (*t)->ForwardBackward(b, /*pose_enabled=*/true);
+  ASSERT_TRUE(l.ok()) << l.status();
+  ASSERT_EQ(l->terms.size(), 1u);
+  ASSERT_TRUE(l->terms.count("transnet_warmup"));
+  EXPECT_NEAR(l->terms.at("transnet_warmup"), l1, 1e-5 * l1);
+  EXPECT_TRUE(l->has_gradient);
+  (*t)->Step();
+  EXPECT_TRUE(AnyChanged(transnet_before, transnet));
+  EXPECT_FALSE(AnyChanged(featnet_before, featnet));
+  EXPECT_EQ(AdamSteps((*t)->optimizer(), transnet[0]), 1);
+  EXPECT_EQ(AdamSteps((*t)->optimizer(), featnet[0]), 0);
+
+  // A resumed stage continues the count: one step taken, one left.
+  Checkpoint ck;
+  SaveAdamState((*t)->optimizer(), "adam", &ck);
+  auto resumed = StageTrainer::Create(&*bundle, 0, f.config);
+  ASSERT_TRUE(resumed.ok());
+  ASSERT_TRUE(LoadAdamState("adam", ck, &(*resumed)->optimizer()).ok());
+  ASSERT_TRUE((*resumed)->InTransNetWarmup());
+  (*resumed)->ZeroGrad();
+  ASSERT_TRUE((*resumed)->ForwardBackward(b, true).ok());
+  (*resumed)->Step();
+  EXPECT_FALSE((*resumed)->InTransNetWarmup());
+  EXPECT_FALSE(AnyChanged(featnet_before, featnet));
+  // After the warm-up the stage's own losses, and FeatNet moves.
+  (*resumed)->ZeroGrad();
+  l = (*resumed)->ForwardBackward(b, true);
+  ASSERT_TRUE(l.ok()) << l.status();
+  EXPECT_FALSE(l->terms.count("transnet_warmup"));
+  EXPECT_TRUE(l->terms.count("style"));
+  EXPECT_TRUE(l->terms.count("keypoint"));
+  ASSERT_TRUE(l->has_gradient);
+  (*resumed)->Step();
+  EXPECT_TRUE(AnyChanged(featnet_before, featnet));
+
+  // A stage without TransNet has no warm-up.
+  StatusOr<ModelBundle> plain = CreateModelBundle(Method::kFeatNet, f.config, at::kCPU, true, 3);
+  ASSERT_TRUE(plain.ok());
+  auto ft = StageTrainer::Create(&*plain, 0, f.config);
+  ASSERT_TRUE(ft.ok());
+  EXPECT_FALSE((*ft)->HasTransNetWarmup());
 }
 
 TEST(TrainingModesTest, BundleRoundTripsThroughACheckpointBitForBit) {
