@@ -15,7 +15,13 @@ WorkQueue::~WorkQueue() { Stop(); }
 bool WorkQueue::TrySubmit(std::vector<Job> jobs) {
   {
     std::lock_guard<std::mutex> lock(mu_);
-    if (stopping_ || jobs_.size() + jobs.size() > static_cast<size_t>(capacity_)) return false;
+    if (stopping_) return false;
+    // Idle workers take queued jobs at once: only the rest would wait.
+    const int64_t idle = num_workers_ - running_;
+    const int64_t would_wait = static_cast<int64_t>(jobs_.size() + jobs.size()) - idle;
+    // A batch too large ever to fit is taken whole when nothing waits, else it could never run.
+    const bool never_fits = static_cast<int64_t>(jobs.size()) > capacity_ + num_workers_;
+    if (would_wait > capacity_ && !(never_fits && jobs_.empty())) return false;
     for (Job& j : jobs) jobs_.push_back(std::move(j));
   }
   if (jobs.size() == 1) {

@@ -19,7 +19,9 @@ class WorkQueue {
  public:
   using Job = std::function<void()>;
 
-  // `workers` >= 1 threads; at most `capacity` >= 0 jobs wait (jobs being run do not count).
+  // `workers` >= 1 threads; at most `capacity` >= 0 jobs wait (jobs being run do not count,
+  // nor jobs an idle worker takes at once: with capacity 0 a job is taken only when a worker
+  // is free).
   WorkQueue(int workers, int capacity);
   // Stop()s.
   ~WorkQueue();
@@ -27,8 +29,9 @@ class WorkQueue {
   WorkQueue(const WorkQueue&) = delete;
   WorkQueue& operator=(const WorkQueue&) = delete;
 
-  // Queues all of `jobs` or none: false when they do not fit in the free capacity or the
-  // queue is stopped.
+  // Queues all of `jobs` or none: false when the queue is stopped or more jobs would wait than
+  // the capacity. A batch too large ever to fit (more jobs than capacity + workers) is taken
+  // whole when nothing waits, and refused while anything does (the caller bounds batch sizes).
   bool TrySubmit(std::vector<Job> jobs);
   bool TrySubmit(Job job);
 

@@ -160,6 +160,57 @@ TEST(WorkQueueTest, CapacityIsEnforcedAndBatchesAreAllOrNone) {
   q.Stop();
 }
 
+// Capacity counts jobs that wait, not those an idle worker takes at once; a batch larger
+// than capacity + workers is taken whole when nothing waits (issue: a LocalizeBatch of 40 was
+// refused on an idle server, and --queue-size 0 refused everything).
+TEST(WorkQueueTest, IdleWorkersTakeJobsBeyondTheCapacityAndOversizedBatchesRunWhenNothingWaits) {
+  std::mutex mu;
+  std::condition_variable cv;
+  bool release = false;
+  std::atomic<int> started{0}, done{0};
+  auto blocking = [&] {
+    ++started;
+    std::unique_lock<std::mutex> lock(mu);
+    cv.wait(lock, [&] { return release; });
+    ++done;
+  };
+  {
+    WorkQueue q(2, 0);  // nothing may wait
+    ASSERT_TRUE(q.TrySubmit(blocking));
+    ASSERT_TRUE(q.TrySubmit(blocking));
+    while (started.load() < 2) std::this_thread::yield();
+    EXPECT_FALSE(q.TrySubmit([&] { ++done; }));  // both workers busy: it would wait
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      release = true;
+    }
+    cv.notify_all();
+    q.Stop();
+    EXPECT_EQ(done.load(), 2);
+  }
+  release = false;
+  started = 0;
+  done = 0;
+  WorkQueue q(1, 2);
+  ASSERT_TRUE(q.TrySubmit(blocking));
+  while (started.load() == 0) std::this_thread::yield();
+  std::vector<WorkQueue::Job> five;
+  for (int i = 0; i < 5; ++i) five.push_back([&] { ++done; });
+  EXPECT_TRUE(q.TrySubmit(five));  // 5 > 2 + 1 places: taken, as nothing waits
+  EXPECT_EQ(q.queued(), 5);
+  std::vector<WorkQueue::Job> again;
+  for (int i = 0; i < 5; ++i) again.push_back([&] { ++done; });
+  EXPECT_FALSE(q.TrySubmit(again));  // a backlog exists now
+  EXPECT_FALSE(q.TrySubmit([&] { ++done; }));  // and it is over the capacity
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    release = true;
+  }
+  cv.notify_all();
+  q.Stop();
+  EXPECT_EQ(done.load(), 6);
+}
+
 TEST(WorkQueueTest, WorkersRunJobsConcurrently) {
   WorkQueue q(4, 16);
   std::atomic<int> inside{0}, peak{0}, done{0};
