@@ -2,6 +2,7 @@
 // fault handling (docs/distributed.md). Serves noctua.v1.Jobs and noctua.v1.Workers next to
 // gRPC health and reflection; job state persists in --state-dir and survives restarts.
 #include <CLI/CLI.hpp>
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include "core/config/command_line.h"
@@ -40,6 +41,12 @@ int main(int argc, char** argv) {
                "If the journal is damaged (not merely torn by a crash), start from its whole "
                "records before the damage and move the damaged file aside; the jobs' changes "
                "after it are lost");
+  std::string data_root, checkpoint_root;
+  app.add_option("--data-root", data_root,
+                 "Submitted jobs' data_path must lie inside this directory (default: anywhere)");
+  app.add_option("--checkpoint-root", checkpoint_root,
+                 "Submitted jobs' checkpoint_dir must lie inside this directory (default: "
+                 "anywhere)");
   AddServerTlsFlags(&app, &tls);
   NOCTUA_CLI_PARSE(app, argc, argv);
 
@@ -51,6 +58,20 @@ int main(int argc, char** argv) {
   CoordinatorOptions options;
   options.store.state_dir = state_dir;
   options.store.salvage_journal = salvage_journal;
+  for (const auto& [flag, root] : {std::pair{"--data-root", &data_root},
+                                   std::pair{"--checkpoint-root", &checkpoint_root}}) {
+    if (!root->empty() && (*root)[0] != '/') {
+      return ReportFatal("noctua-coordinator",
+                         InvalidArgumentError(fmt::format("{}: must be an absolute path", flag)));
+    }
+  }
+  options.store.roots = {data_root, checkpoint_root};
+  if (data_root.empty() || checkpoint_root.empty()) {
+    spdlog::warn("jobs may name any {} (--data-root / --checkpoint-root confine them)",
+                 data_root.empty() && checkpoint_root.empty() ? "data_path and checkpoint_dir"
+                 : data_root.empty()                          ? "data_path"
+                                                              : "checkpoint_dir");
+  }
   options.store.verify = verify == "none"    ? CheckpointVerification::kNone
                          : verify == "crc32" ? CheckpointVerification::kCrc32
                                              : CheckpointVerification::kSize;

@@ -1,6 +1,7 @@
 #include "server/coordinator/job_spec.h"
 
 #include <cmath>
+#include <filesystem>
 
 #include <fmt/format.h>
 
@@ -25,7 +26,36 @@ bool IsNameChar(char c) {
          c == '-' || c == '_' || c == '.';
 }
 
+// Whether `path` lies inside `root` (both absolute), compared component by component after
+// lexical normalisation, so that "/data/../etc" and "/database" are not inside "/data".
+bool LexicallyInside(const std::string& path, const std::string& root) {
+  namespace fs = std::filesystem;
+  const fs::path p = fs::path(path).lexically_normal(), r = fs::path(root).lexically_normal();
+  auto pi = p.begin();
+  for (auto ri = r.begin(); ri != r.end(); ++ri) {
+    if (ri->empty()) continue;  // the trailing "" of "/data/"
+    if (pi == p.end() || *pi != *ri) return false;
+    ++pi;
+  }
+  return true;
+}
+
+Status CheckUnder(const char* field, const std::string& path, const std::string& root) {
+  if (root.empty() || path.empty()) return Status::Ok();  // unconfined, or no data (toy models)
+  if (path[0] != '/' || !LexicallyInside(path, root)) {
+    return PermissionDeniedError(fmt::format(
+        "spec.{}: '{}' is not inside {} (this coordinator's --{}-root)", field, path, root,
+        std::string(field) == "data_path" ? "data" : "checkpoint"));
+  }
+  return Status::Ok();
+}
+
 }  // namespace
+
+Status CheckJobPaths(const v1::JobSpec& spec, const JobPathRoots& roots) {
+  NOCTUA_RETURN_IF_ERROR(CheckUnder("data_path", spec.data_path(), roots.data));
+  return CheckUnder("checkpoint_dir", spec.checkpoint_dir(), roots.checkpoint);
+}
 
 StatusOr<v1::JobSpec> ValidateJobSpec(const v1::JobSpec& in, JobPlan* plan) {
   v1::JobSpec s = in;

@@ -5,6 +5,7 @@
 #define NOCTUA_SERVER_COORDINATOR_JOB_SPEC_H_
 
 #include <cstdint>
+#include <string>
 
 #include "core/util/status.h"
 #include "noctua/v1/jobs.pb.h"
@@ -30,6 +31,18 @@ struct JobSpecLimits {
 
 // Returns the effective spec (zeros replaced by the documented defaults) and its plan.
 StatusOr<v1::JobSpec> ValidateJobSpec(const v1::JobSpec& spec, JobPlan* plan);
+
+// Where a spec's paths may point (noctua-coordinator --data-root / --checkpoint-root): an
+// empty root leaves that path unconfined (as does an empty data_path: a model without data).
+// A confined path must be absolute and, after
+// lexical normalisation ("a/./b/../c" is "a/c"), lie inside its root; otherwise
+// PERMISSION_DENIED naming the field and the root. Symbolic links inside a root are the
+// operator's and are not followed (the coordinator need not see the workers' storage).
+struct JobPathRoots {
+  std::string data;        // spec.data_path
+  std::string checkpoint;  // spec.checkpoint_dir
+};
+Status CheckJobPaths(const v1::JobSpec& spec, const JobPathRoots& roots);
 
 }  // namespace noctua
 

@@ -485,6 +485,7 @@ const std::vector<int64_t>& JobStore::Permutation(Job* job, int64_t epoch) {
 StatusOr<v1::JobStatus> JobStore::Submit(const v1::JobSpec& spec) {
   JobPlan plan;
   NOCTUA_ASSIGN_OR_RETURN(v1::JobSpec effective, ValidateJobSpec(spec, &plan));
+  NOCTUA_RETURN_IF_ERROR(CheckJobPaths(effective, options_.roots));
   std::lock_guard<std::mutex> lock(mu_);
   if (shutting_down_) return UnavailableError("coordinator is shutting down");
   const std::string id = fmt::format("job-{:06d}", next_job_number_);

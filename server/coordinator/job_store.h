@@ -53,6 +53,9 @@ struct JobStoreOptions {
   // Start from the whole records before damage in the journal instead of refusing to
   // (JournalOpenOptions::salvage; --salvage-journal).
   bool salvage_journal = false;
+  // Where submitted jobs' data_path and checkpoint_dir may point (CheckJobPaths; empty:
+  // anywhere). Checked at submission only: jobs already journaled keep their paths.
+  JobPathRoots roots;
   // Monotonic time for deadlines and grace periods; tests pass a fake. Wall-clock times in
   // statuses always come from the system clock.
   std::function<std::chrono::steady_clock::time_point()> clock;

@@ -32,6 +32,7 @@ class JobStoreTest : public ::testing::Test {
     store_.reset();
     JobStoreOptions o;
     o.state_dir = dir_ + "/state";
+    o.roots = roots_;
     o.clock = [this] { return now_; };
     auto s = JobStore::Open(o);
     ASSERT_TRUE(s.ok()) << s.status();
@@ -105,6 +106,7 @@ class JobStoreTest : public ::testing::Test {
 
   std::string dir_;
   std::chrono::steady_clock::time_point now_{std::chrono::hours(1000)};
+  JobPathRoots roots_;
   std::unique_ptr<JobStore> store_;
 };
 
@@ -345,6 +347,41 @@ TEST_F(JobStoreTest, RestartResumesFromTheJournal) {
   EXPECT_EQ(Submit(Spec(1, 1)), "job-000002");
   Reopen();
   EXPECT_EQ(store_->Get(job)->round(), 2);
+}
+
+// --data-root / --checkpoint-root: paths outside (also through "..", or a sibling that
+// shares the root's prefix) are PERMISSION_DENIED and journal nothing; paths inside pass.
+TEST_F(JobStoreTest, PathsOutsideTheConfiguredRootsAreRefusedBeforeJournaling) {
+  roots_ = {dir_ + "/data", dir_ + "/ck"};
+  Reopen();
+  auto spec_with = [&](const std::string& data, const std::string& ck) {
+    v1::JobSpec s = Spec(1, 1);
+    s.set_data_path(data);
+    s.set_checkpoint_dir(ck);
+    return s;
+  };
+  const std::string ok_data = dir_ + "/data/world-a";
+  const struct {
+    std::string data, ck, field;
+  } bad[] = {
+      {ok_data, "/", "checkpoint_dir"},
+      {ok_data, dir_ + "/ck/../../..", "checkpoint_dir"},
+      {ok_data, dir_ + "/ck-other", "checkpoint_dir"},
+      {"../../..", dir_ + "/ck", "data_path"},
+      {dir_ + "/data/../state", dir_ + "/ck", "data_path"},
+  };
+  for (const auto& b : bad) {
+    SCOPED_TRACE(b.data + " | " + b.ck);
+    auto st = store_->Submit(spec_with(b.data, b.ck));
+    ASSERT_FALSE(st.ok());
+    EXPECT_EQ(st.status().code(), StatusCode::kPermissionDenied);
+    EXPECT_NE(st.status().message().find("spec." + b.field), std::string::npos) << st.status();
+  }
+  EXPECT_EQ(store_->List(true).size(), 0u);
+  EXPECT_EQ(Submit(spec_with(ok_data, dir_ + "/ck/./job-a/")), "job-000001");
+  EXPECT_EQ(Submit(spec_with(dir_ + "/data", dir_ + "/ck")), "job-000002");
+  Reopen();  // journaled jobs are not checked again
+  EXPECT_EQ(store_->List(true).size(), 2u);
 }
 
 // Cuts the journal's last record, as a crash right after the one before it would have.

@@ -38,6 +38,8 @@ spec:
             - --state-dir=/var/lib/noctua/state
             - --token-file=/etc/noctua/token/token
             - --verify-checkpoints=size
+            - --data-root=/shared/data
+            - --checkpoint-root=/shared/checkpoints
           ports:
             - name: grpc
               containerPort: 50051
