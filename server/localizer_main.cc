@@ -196,7 +196,9 @@ int Main(int argc, char** argv) {
   CLI::App app{"noctua-localizer: the LocalizePair localization service (gRPC)"};
   CommonFlags common;
   ServerFlags server_flags;
-  server_flags.listen = "0.0.0.0:50052";
+  // Loopback unless told otherwise: without --token-file anyone who reaches the port may
+  // localize (deployments pass --listen 0.0.0.0:50052 with a token or TLS).
+  server_flags.listen = "127.0.0.1:50052";
   LocalizerFlags flags;
   AddCommonFlags(&app, &common);
   AddServerFlags(&app, &server_flags);
@@ -242,6 +244,13 @@ int Main(int argc, char** argv) {
   }
 
   TokenChecker auth;
+  const bool loopback = server_flags.listen.rfind("127.", 0) == 0 ||
+                        server_flags.listen.rfind("localhost:", 0) == 0 ||
+                        server_flags.listen.rfind("[::1]:", 0) == 0;
+  if (flags.token_file.empty() && !loopback) {
+    spdlog::warn("listening on {} without --token-file: any client that reaches it may "
+                 "localize and read the model's info", server_flags.listen);
+  }
   if (!flags.token_file.empty()) {
     StatusOr<TokenChecker> checker = TokenChecker::FromFile(flags.token_file);
     if (!checker.ok()) return ReportFatal(kName, checker.status());

@@ -48,7 +48,8 @@ cat > "$dir/config.json" <<EOF
   "data": {"pairs": {"train_pairs": $pairs, "test_pairs": $test_pairs,
                      "query_runs": [1, 2, 3, 4, 5, 6, 7], "test_runs": [2, 4, 6]},
            "loader": {"disparity_cache": "$dir/disparity-cache"}},
-  "train": {"epochs": $epochs, "batch_size": $batch, "seed": 1}
+  "train": {"epochs": $epochs, "batch_size": $batch, "seed": 1,
+            "transnet_warmup_steps": $(( pairs * epochs / batch / 4 ))}
 }
 EOF
 N=("$bin/noctua" --config "$dir/config.json")

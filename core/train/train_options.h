@@ -36,7 +36,9 @@ struct TrainOptions {
   // the target image through with its source's brightness and contrast (an L1 loss; see
   // StageTrainer), so that the rest of the stage starts where raw images would put FeatNet,
   // not behind a random TransNet's garbled picture. Not in the paper; 0: its random start.
-  int transnet_warmup_steps = 0;
+  // On four CPU pairs the joint model localized 4 of 4 after 200 + 20 steps, against 1 of 4
+  // after 20 and 3 of 4 after 60 from the random start (docs/training.md, "Learning").
+  int transnet_warmup_steps = 200;
   double outlier_tolerance = 3.0; // training outlier rejection: planar vehicle-frame error (m)
   int min_inliers = 6;            // fewer ground-truth inliers: the pair is skipped
   // models.keypoint_supervision "visible": a true correspondence counts as unoccluded where

@@ -43,6 +43,9 @@ TinyDataset Make(const TinyDatasetOptions& o) {
   // SGBM needs num_disparities columns of margin: 48 (the public value) leaves 16 of 64.
   c.data.sgbm.num_disparities = o.num_disparities;
   c.data.loader.workers = 1;
+  // The tests of the paper's losses start them at the first step; the TransNet warm-up has
+  // its own test (training_test).
+  c.train.transnet_warmup_steps = 0;
   c.data.loader.prefetch_batches = 2;
   c.camera.calibration = c.camera.calibration.Scaled(o.width / 512.0, o.height / 384.0);
 

@@ -66,9 +66,11 @@ case "$scale" in
          train_pairs=48 test_pairs=8 b_test_pairs=4 batch=2 lr=1e-4 def_steps=2 val_pairs=4
          # 12 keypoints a 64 x 48 image: loose outlier rejection so that the pose and keypoint
          # losses (and their backward pass) run in the plumbing check too.
-         train_extra=', "outlier_tolerance": 1000.0, "min_inliers": 3' ;;
+         # One step of TransNet warm-up, one of the stage's losses: both paths run.
+         train_extra=', "outlier_tolerance": 1000.0, "min_inliers": 3, "transnet_warmup_steps": 1' ;;
   small) w=128 h=96 a_frames=250 b_frames=150 train_pairs=3000 test_pairs=240 b_test_pairs=240
-         batch=2 lr=1e-4 def_steps=160 def_eval_pairs=120 ;;
+         batch=2 lr=1e-4 def_steps=160 def_eval_pairs=120
+         train_extra=', "transnet_warmup_steps": 40' ;;  # a quarter of the stage
   gpu)   w=256 h=192 a_frames=300 b_frames=150 train_pairs=20000 test_pairs=4000 b_test_pairs=1000
          batch=4 lr=1e-4 def_steps=100000 def_train_seconds=300 def_eval_pairs=400
          ckpt_every=200 loader_workers=4 val_pairs=48 validate_every=250 ;;
