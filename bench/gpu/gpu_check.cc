@@ -274,6 +274,8 @@ int Run(const CommonFlags& common, const std::string& data, const std::string& m
   StatusOr<NoctuaConfig> config = SetUpProcess(common, "gpu_check");
   if (!config.ok()) return ReportFatal("gpu_check", config.status());
   config->train.outlier_tolerance = std::max(config->train.outlier_tolerance, 1000.0);
+  // Parity and speed are of the stage's real step (every loss), not of the TransNet warm-up.
+  config->train.transnet_warmup_steps = 0;
   const at::Device device(device_name);
   StatusOr<UtiasDataset> dataset = ReadUtiasDataset(data);
   if (!dataset.ok()) return ReportFatal("gpu_check", dataset.status());
