@@ -66,11 +66,11 @@ int main(int argc, char** argv) {
     }
   }
   options.store.roots = {data_root, checkpoint_root};
-  if (data_root.empty() || checkpoint_root.empty()) {
-    spdlog::warn("jobs may name any {} (--data-root / --checkpoint-root confine them)",
-                 data_root.empty() && checkpoint_root.empty() ? "data_path and checkpoint_dir"
-                 : data_root.empty()                          ? "data_path"
-                                                              : "checkpoint_dir");
+  if (data_root.empty()) {
+    spdlog::warn("jobs may name any data_path (--data-root confines them)");
+  }
+  if (checkpoint_root.empty()) {
+    spdlog::warn("jobs may name any checkpoint_dir (--checkpoint-root confines them)");
   }
   options.store.verify = verify == "none"    ? CheckpointVerification::kNone
                          : verify == "crc32" ? CheckpointVerification::kCrc32

@@ -61,8 +61,8 @@ void AddLocalizerFlags(CLI::App* app, LocalizerFlags* f) {
                   "empty: no model until ReloadModel")
       ->capture_default_str();
   app->add_option("--checkpoint", f->checkpoint,
-                  "Model checkpoint to serve (not needed by the classical methods); SIGHUP "
-                  "reloads it from this path");
+                  "Model checkpoint to serve (not needed by the classical and pretrained "
+                  "methods); SIGHUP reloads it from this path");
   app->add_option("--device", f->device, "Device for the networks (cpu, cuda, cuda:N)")
       ->capture_default_str();
   app->add_option("--workers", f->workers, "Threads computing requests")

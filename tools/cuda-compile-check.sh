@@ -36,6 +36,8 @@ objects=(
   core/models/CMakeFiles/noctua_models.dir/soft_matcher.cc.o
   core/models/CMakeFiles/noctua_models.dir/block_matching.cc.o
   core/models/CMakeFiles/noctua_models.dir/recompute.cc.o
+  core/models/CMakeFiles/noctua_models.dir/xfeat.cc.o
+  core/localize/CMakeFiles/noctua_localize.dir/xfeat_localizer.cc.o
   core/localize/CMakeFiles/noctua_localize.dir/learned_localizer.cc.o
   core/train/CMakeFiles/noctua_train.dir/training_step.cc.o
   core/train/CMakeFiles/noctua_train.dir/pair_inference.cc.o

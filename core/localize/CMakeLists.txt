@@ -9,12 +9,14 @@ noctua_target_warnings(noctua_localize_base)
 
 if(NOCTUA_WITH_TORCH)
   add_library(noctua_localize
+    sparse_localizer.cc
     classical_localizer.cc
+    xfeat_localizer.cc
     learned_localizer.cc
     create_localizer.cc
     evaluation.cc)
   target_link_libraries(noctua_localize
     PUBLIC noctua_localize_base noctua_data noctua_geometry noctua_config noctua_features
-    PRIVATE noctua_train noctua_synth fmt::fmt nlohmann_json::nlohmann_json)
+    PRIVATE noctua_train noctua_models noctua_synth fmt::fmt nlohmann_json::nlohmann_json)
   noctua_target_warnings(noctua_localize)
 endif()

@@ -1,6 +1,5 @@
-// The Localizer of the classical rows (surf, sift, orb): keypoints and descriptors of the left
-// image, SGBM disparity sampled at each keypoint (nearest pixel), ratio-test matching, RANSAC
-// over the matched 3D points with unit weights (core/features does the feature work).
+// The Localizer of the classical rows (surf, sift, orb): the sparse stereo pipeline
+// (sparse_localizer.h) with core/features' keypoints, descriptors and ratio-test matching.
 // Thread-safety: as Localizer (stateless after construction).
 #ifndef NOCTUA_CORE_LOCALIZE_CLASSICAL_LOCALIZER_H_
 #define NOCTUA_CORE_LOCALIZE_CLASSICAL_LOCALIZER_H_

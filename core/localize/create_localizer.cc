@@ -4,6 +4,7 @@
 #include "core/localize/classical_localizer.h"
 #include "core/localize/learned_localizer.h"
 #include "core/localize/localizer.h"
+#include "core/localize/xfeat_localizer.h"
 #include "core/models/method_registry.h"
 
 namespace noctua {
@@ -25,6 +26,9 @@ StatusOr<std::unique_ptr<Localizer>> CreateLocalizer(const LocalizerSpec& spec,
     case FeatureSource::kOrb:
       return CreateClassicalLocalizer(ClassicalMethod::kOrb, config.features.classical,
                                       config.camera.min_depth, config.camera.max_depth);
+    case FeatureSource::kXFeat:
+      return CreateXFeatLocalizer(config.features.xfeat, config.features.classical.sgbm,
+                                  config.camera.min_depth, config.camera.max_depth, spec.device);
     case FeatureSource::kFeatNet:
       break;
   }

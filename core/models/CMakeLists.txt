@@ -32,7 +32,8 @@ if(NOCTUA_WITH_TORCH)
     pose_losses.cc
     colourspace.cc
     pair_pipeline.cc
-    block_matching.cc)
+    block_matching.cc
+    xfeat.cc)
   target_link_libraries(noctua_models
     PUBLIC noctua_models_base noctua_geometry_torch noctua_geometry noctua_util
            ${TORCH_LIBRARIES}

@@ -40,6 +40,8 @@ std::vector<MethodInfo> BuildTable() {
                {{true, false, kFeatureLosses}, none}});
   t.push_back({Method::kSift, "sift", "SIFT", IT::kNone, FS::kSift, false, false, 0, {none, none}});
   t.push_back({Method::kOrb, "orb", "ORB", IT::kNone, FS::kOrb, false, false, 0, {none, none}});
+  t.push_back({Method::kXFeat, "xfeat", "XFeat (pretrained)", IT::kNone, FS::kXFeat, false, false,
+               0, {none, none}});
   return t;
 }
 

@@ -10,6 +10,8 @@
 //   transnet-surf          TransNet trained with perceptual + dense SURF L1 losses, then SURF
 //   sumlog, sumlog-e, mlp-e  colourspace transforms trained through a frozen pretrained FeatNet
 //   sift, orb              OpenCV's SIFT and ORB + stereo + RANSAC (extra classical rows)
+//   xfeat                  pretrained XFeat (PyPI weights) + mutual nearest neighbours + stereo
+//                          + RANSAC: what a practitioner would run instead (extra row)
 // Thread-safety: immutable tables; all functions are pure.
 #ifndef NOCTUA_CORE_MODELS_METHOD_REGISTRY_H_
 #define NOCTUA_CORE_MODELS_METHOD_REGISTRY_H_
@@ -34,12 +36,13 @@ enum class Method {
   kMlpE,
   kSift,
   kOrb,
+  kXFeat,
 };
 
 // The image transform in front of the features.
 enum class ImageTransform { kNone, kTransNet, kSumLog, kSumLogE, kMlpE };
 // Where keypoints and descriptors come from.
-enum class FeatureSource { kFeatNet, kSurf, kSift, kOrb };
+enum class FeatureSource { kFeatNet, kSurf, kSift, kOrb, kXFeat };
 
 // Which losses a training stage sums (weights in the "train" config section).
 struct LossSet {
@@ -69,7 +72,7 @@ struct MethodInfo {
   // Needs a FeatNet trained by the `featnet` method before its own training or evaluation
   // (transnet, and the colourspace rows); transnet-after-featnet trains its own in stage 1.
   bool needs_pretrained_featnet;
-  int num_stages;           // 0: nothing to train (classical rows)
+  int num_stages;           // 0: nothing to train (classical and pretrained rows)
   TrainingStage stages[2];  // stages[0 .. num_stages)
 
   bool trained() const { return num_stages > 0; }
@@ -81,7 +84,7 @@ struct MethodInfo {
   }
 };
 
-// Every method, in the order of the paper's Table 1 (then sift, orb).
+// Every method, in the order of the paper's Table 1 (then sift, orb, xfeat).
 const std::vector<MethodInfo>& AllMethods();
 const MethodInfo& GetMethodInfo(Method method);
 std::string_view MethodName(Method method);

@@ -40,12 +40,13 @@ bool LexicallyInside(const std::string& path, const std::string& root) {
   return true;
 }
 
-Status CheckUnder(const char* field, const std::string& path, const std::string& root) {
+// `flag` names the coordinator flag that set `root`, so the refusal says what to change.
+Status CheckUnder(const char* field, const std::string& path, const std::string& root,
+                  const char* flag) {
   if (root.empty() || path.empty()) return Status::Ok();  // unconfined, or no data (toy models)
   if (path[0] != '/' || !LexicallyInside(path, root)) {
     return PermissionDeniedError(fmt::format(
-        "spec.{}: '{}' is not inside {} (this coordinator's --{}-root)", field, path, root,
-        std::string(field) == "data_path" ? "data" : "checkpoint"));
+        "spec.{}: '{}' is not inside {} (this coordinator's {})", field, path, root, flag));
   }
   return Status::Ok();
 }
@@ -53,8 +54,9 @@ Status CheckUnder(const char* field, const std::string& path, const std::string&
 }  // namespace
 
 Status CheckJobPaths(const v1::JobSpec& spec, const JobPathRoots& roots) {
-  NOCTUA_RETURN_IF_ERROR(CheckUnder("data_path", spec.data_path(), roots.data));
-  return CheckUnder("checkpoint_dir", spec.checkpoint_dir(), roots.checkpoint);
+  NOCTUA_RETURN_IF_ERROR(CheckUnder("data_path", spec.data_path(), roots.data, "--data-root"));
+  return CheckUnder("checkpoint_dir", spec.checkpoint_dir(), roots.checkpoint,
+                    "--checkpoint-root");
 }
 
 StatusOr<v1::JobSpec> ValidateJobSpec(const v1::JobSpec& in, JobPlan* plan) {

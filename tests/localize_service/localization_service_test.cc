@@ -135,6 +135,44 @@ TEST(LocalizationServiceTest, RemoteLocalizerIsALocalizerOverTheRpc) {
             StatusCode::kInvalidArgument);
 }
 
+// The pretrained XFeat row served as any other method: the RPC answers what the local
+// localizer answers, names the weights it used, and a registered keyframe's features are
+// reused.
+TEST(LocalizationServiceTest, ServesThePretrainedXFeatRowLikeTheLocalPipeline) {
+  ServiceHarness h(ServiceHarness::DefaultOptions(), "", "xfeat");
+  LocalizerSpec spec;
+  spec.method = "xfeat";
+  StatusOr<std::unique_ptr<Localizer>> local = CreateLocalizer(spec, TestConfig());
+  ASSERT_TRUE(local.ok()) << local.status();
+  const TestPair pair = MakeTestPair(0.3, 0.1, 3.0);
+  StatusOr<LocalizationResult> expected =
+      (*local)->Localize(pair.source, pair.target, TestConfig().ransac);
+  ASSERT_TRUE(expected.ok()) << expected.status();
+  ASSERT_TRUE(expected->localized()) << RansacOutcomeName(expected->outcome);
+  EXPECT_LT(SE3::TranslationDistance(expected->T_target_source.se3(), pair.T_target_source),
+            0.1);
+
+  v1::LocalizePairRequest request = PngRequest(pair);
+  v1::LocalizePairResponse response;
+  grpc::Status s = h.LocalizePair(request, &response);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(response.outcome(), v1::OUTCOME_LOCALIZED);
+  EXPECT_EQ(response.inliers(), expected->inliers);
+  EXPECT_LT((MatrixOf(response) - expected->T_target_source.se3().Matrix()).cwiseAbs().maxCoeff(),
+            1e-9);
+  EXPECT_EQ(response.model_version(), (*local)->model_version());
+  EXPECT_EQ(response.model_version().rfind("xfeat@", 0), 0u);
+
+  v1::RegisterKeyframeResponse reg;
+  ASSERT_TRUE(h.RegisterKeyframe(request.source(), &reg).ok());
+  v1::LocalizePairRequest by_id = request;
+  by_id.set_source_keyframe_id(reg.keyframe_id());
+  v1::LocalizePairResponse cached;
+  ASSERT_TRUE(h.LocalizePair(by_id, &cached).ok());
+  EXPECT_TRUE(cached.source_cached());
+  EXPECT_EQ(MatrixOf(cached), MatrixOf(response));
+}
+
 TEST(LocalizationServiceTest, KeyframesAreCachedSharedAndEvictedLeastRecentlyUsedFirst) {
   LocalizationServiceOptions options = ServiceHarness::DefaultOptions();
   options.max_keyframes = 2;

@@ -10,7 +10,8 @@ namespace {
 
 TEST(MethodRegistryTest, EveryNameOfTheIssueParsesAndRoundTrips) {
   const char* names[] = {"featnet", "transnet", "transnet-after-featnet", "joint", "surf",
-                         "transnet-surf", "sumlog", "sumlog-e", "mlp-e", "sift", "orb"};
+                         "transnet-surf", "sumlog", "sumlog-e", "mlp-e", "sift", "orb",
+                         "xfeat"};
   std::set<Method> seen;
   for (const char* n : names) {
     StatusOr<Method> m = ParseMethod(n);
@@ -19,8 +20,8 @@ TEST(MethodRegistryTest, EveryNameOfTheIssueParsesAndRoundTrips) {
     EXPECT_EQ(GetMethodInfo(*m).method, *m);
     seen.insert(*m);
   }
-  EXPECT_EQ(seen.size(), 11u);
-  EXPECT_EQ(AllMethods().size(), 11u);
+  EXPECT_EQ(seen.size(), 12u);
+  EXPECT_EQ(AllMethods().size(), 12u);
 }
 
 TEST(MethodRegistryTest, UnknownNameListsTheValidOnes) {
@@ -39,7 +40,7 @@ TEST(MethodRegistryTest, ListsParseWithSpacesAndRejectDuplicatesAndEmpties) {
   EXPECT_FALSE(ParseMethodList("").ok());
   StatusOr<std::vector<Method>> all = ParseMethodList("all");
   ASSERT_TRUE(all.ok());
-  EXPECT_EQ(all->size(), 11u);
+  EXPECT_EQ(all->size(), 12u);
 }
 
 TEST(MethodRegistryTest, NetworksAndLossesMatchTable1) {
@@ -81,7 +82,7 @@ TEST(MethodRegistryTest, NetworksAndLossesMatchTable1) {
     EXPECT_FALSE(c.stages[0].train_featnet) << c.name;
     EXPECT_TRUE(c.stages[0].losses.pose && c.stages[0].losses.keypoint) << c.name;
   }
-  for (Method m : {Method::kSurf, Method::kSift, Method::kOrb}) {
+  for (Method m : {Method::kSurf, Method::kSift, Method::kOrb, Method::kXFeat}) {
     EXPECT_FALSE(GetMethodInfo(m).trained());
     EXPECT_FALSE(GetMethodInfo(m).uses_featnet());
   }

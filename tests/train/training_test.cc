@@ -66,6 +66,20 @@ bool AnyChanged(const std::vector<at::Tensor>& before, const std::vector<at::Ten
   return false;
 }
 
+// The first training batch of the fixture's manifest, as the stage trainers' tests feed it.
+StatusOr<PairBatch> FirstTrainBatch(const Fixture& f, int batch_size) {
+  LoaderOptions lo = f.config.data.loader;
+  lo.batch_size = batch_size;
+  StatusOr<std::unique_ptr<PairLoader>> loader =
+      PairLoader::Create(f.dataset, f.manifest.train, lo, f.config.data.sgbm);
+  if (!loader.ok()) return loader.status();
+  (*loader)->StartEpoch(0);
+  StatusOr<std::optional<PairBatch>> batch = (*loader)->Next();
+  if (!batch.ok()) return batch.status();
+  if (!batch->has_value()) return InternalError("the training manifest gave no batch");
+  return std::move(**batch);
+}
+
 TEST(TrainingModesTest, EveryModeStepsWithFiniteLossesAndMovesOnlyItsParameters) {
   Fixture f = Load();
   f.config.train.learning_rate = 1e-3;
@@ -75,14 +89,9 @@ TEST(TrainingModesTest, EveryModeStepsWithFiniteLossesAndMovesOnlyItsParameters)
   // are under test here, not the matching).
   f.config.train.outlier_tolerance = 1000.0;
   f.config.train.min_inliers = 3;
-  LoaderOptions lo = f.config.data.loader;
-  lo.batch_size = 2;
-  auto loader = PairLoader::Create(f.dataset, f.manifest.train, lo, f.config.data.sgbm);
-  ASSERT_TRUE(loader.ok()) << loader.status();
-  (*loader)->StartEpoch(0);
-  auto batch = (*loader)->Next();
-  ASSERT_TRUE(batch.ok() && batch->has_value()) << batch.status();
-  const PairBatch& b = **batch;
+  StatusOr<PairBatch> first = FirstTrainBatch(f, 2);
+  ASSERT_TRUE(first.ok()) << first.status();
+  const PairBatch& b = *first;
 
   for (const MethodInfo& info : AllMethods()) {
     if (!info.trained()) continue;
@@ -143,14 +152,9 @@ TEST(TrainingModesTest, TransNetWarmupTeachesTheBrightnessMatchedTargetAndMovesO
   f.config.train.transnet_warmup_steps = 2;
   f.config.train.outlier_tolerance = 1000.0;  // as above: the mechanics, not the matching
   f.config.train.min_inliers = 3;
-  LoaderOptions lo = f.config.data.loader;
-  lo.batch_size = 2;
-  auto loader = PairLoader::Create(f.dataset, f.manifest.train, lo, f.config.data.sgbm);
-  ASSERT_TRUE(loader.ok()) << loader.status();
-  (*loader)->StartEpoch(0);
-  auto batch = (*loader)->Next();
-  ASSERT_TRUE(batch.ok() && batch->has_value()) << batch.status();
-  const PairBatch& b = **batch;
+  StatusOr<PairBatch> first = FirstTrainBatch(f, 2);
+  ASSERT_TRUE(first.ok()) << first.status();
+  const PairBatch& b = *first;
   StatusOr<ModelBundle> bundle = CreateModelBundle(Method::kJoint, f.config, at::kCPU, true, 3);
   ASSERT_TRUE(bundle.ok()) << bundle.status();
   auto t = StageTrainer::Create(&*bundle, 0, f.config);

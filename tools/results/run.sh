@@ -195,6 +195,13 @@ featnet_ckpt="$out/train/featnet/featnet.ckpt"
 # --- Evaluation ---------------------------------------------------------------------------
 learned=(featnet transnet transnet-after-featnet joint transnet-surf sumlog sumlog-e mlp-e)
 classical=(surf sift orb)
+# The pretrained XFeat row, when its weights are there (tools/fetch_xfeat.sh).
+xfeat_weights="${NOCTUA_WEIGHTS_DIR:-$HOME/.cache/noctua/weights}/xfeat.ntf"
+if [ -f "$xfeat_weights" ]; then
+  classical+=(xfeat)
+else
+  log "xfeat: no $xfeat_weights (tools/fetch_xfeat.sh): its row is not evaluated"
+fi
 evaluate() {  # evaluate WORLD METHOD
   local wd="$1" m="$2" j="$out/eval/$1-$2.json" args=()
   wanted "$m" || return 0

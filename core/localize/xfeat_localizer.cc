@@ -1,0 +1,102 @@
+#include "core/localize/xfeat_localizer.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <utility>
+#include <vector>
+
+#include <ATen/ATen.h>
+#include <fmt/format.h>
+
+#include "core/data/sha256.h"
+#include "core/localize/sparse_localizer.h"
+#include "core/models/device_name.h"
+#include "core/models/tensor_checks.h"
+#include "core/models/xfeat.h"
+#include "core/util/files.h"
+
+namespace noctua {
+namespace {
+
+class XFeatSparseFeatures final : public SparseFeatures {
+ public:
+  XFeatSparseFeatures(XFeat net, const XFeatOptions& options)
+      : net_(std::move(net)), options_(options) {}
+  std::string_view name() const override { return "xfeat"; }
+
+  StatusOr<ClassicalFeatures> Extract(const cv::Mat& left) const override {
+    if (left.depth() != CV_8U || (left.channels() != 1 && left.channels() != 3)) {
+      return InvalidArgumentError("xfeat: expected an 8-bit grey or RGB image");
+    }
+    return CatchTorchErrors("xfeat", [&]() -> StatusOr<ClassicalFeatures> {
+      const cv::Mat image = left.isContinuous() ? left : left.clone();
+      // H x W x C bytes -> 1 x C x H x W in [0, 1], as the package's numpy entry point.
+      const at::Tensor x = at::from_blob(const_cast<uint8_t*>(image.ptr<uint8_t>()),
+                                         {1, image.rows, image.cols, image.channels()}, at::kByte)
+                               .permute({0, 3, 1, 2})
+                               .to(net_.device(), at::kFloat)
+                               .div_(255.0);
+      NOCTUA_ASSIGN_OR_RETURN(XFeatKeypoints k,
+                              net_.Detect(x, options_.top_k, options_.detection_threshold));
+      const at::Tensor points = k.points.cpu().contiguous();
+      const at::Tensor desc = k.descriptors.cpu().contiguous();
+      const int n = static_cast<int>(points.size(0));
+      ClassicalFeatures f;
+      const float* p = points.data_ptr<float>();
+      for (int i = 0; i < n; ++i) {
+        f.points.emplace_back(p[2 * i], p[2 * i + 1]);
+        f.sizes.push_back(8.0);  // one cell of the 1/8 descriptor map
+        f.angles.push_back(0.0);
+      }
+      f.descriptors = cv::Mat(n, 64, CV_32F);
+      if (n > 0) std::memcpy(f.descriptors.data, desc.data_ptr<float>(), sizeof(float) * n * 64);
+      return f;
+    });
+  }
+
+  StatusOr<std::vector<FeatureMatch>> Match(const ClassicalFeatures& source,
+                                            const ClassicalFeatures& target) const override {
+    for (const ClassicalFeatures* f : {&source, &target}) {
+      if (f->descriptors.type() != CV_32F || f->descriptors.cols != 64 ||
+          !f->descriptors.isContinuous()) {
+        return InvalidArgumentError("xfeat: descriptors must be continuous CV_32F rows of 64");
+      }
+    }
+    return CatchTorchErrors("xfeat", [&]() -> StatusOr<std::vector<FeatureMatch>> {
+      const auto tensor = [&](const cv::Mat& m) {
+        return at::from_blob(const_cast<uint8_t*>(m.data), {m.rows, 64}, at::kFloat)
+            .to(net_.device());
+      };
+      std::vector<FeatureMatch> out;
+      for (const auto& [i, j] : MutualNearestNeighbours(
+               tensor(source.descriptors), tensor(target.descriptors), options_.min_cossim)) {
+        const double dot = source.descriptors.row(i).dot(target.descriptors.row(j));
+        out.push_back({i, j, std::sqrt(std::max(0.0, 2.0 - 2.0 * dot))});  // L2 of unit vectors
+      }
+      return out;
+    });
+  }
+
+ private:
+  XFeat net_;
+  XFeatOptions options_;
+};
+
+}  // namespace
+
+StatusOr<std::unique_ptr<Localizer>> CreateXFeatLocalizer(const XFeatOptions& options,
+                                                          const ClassicalSgbmOptions& sgbm,
+                                                          double min_depth, double max_depth,
+                                                          const std::string& device) {
+  NOCTUA_RETURN_IF_ERROR(options.Validate().WithContext("features"));
+  NOCTUA_ASSIGN_OR_RETURN(const c10::Device dev, ParseDevice(device));
+  const std::string path = options.weights.empty() ? DefaultXFeatWeightsPath() : options.weights;
+  NOCTUA_ASSIGN_OR_RETURN(XFeat net, XFeat::Load(path, dev));
+  NOCTUA_ASSIGN_OR_RETURN(std::string bytes, ReadFileToString(path));
+  const std::string version = fmt::format("xfeat@{}", Sha256Hex(bytes).substr(0, 12));
+  return CreateSparseLocalizer(std::make_unique<XFeatSparseFeatures>(std::move(net), options),
+                               sgbm, min_depth, max_depth, version);
+}
+
+}  // namespace noctua

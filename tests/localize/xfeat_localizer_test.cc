@@ -1,0 +1,122 @@
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "core/config/config.h"
+#include "core/data/image_codec.h"
+#include "core/data/manifest.h"
+#include "core/data/utias_layout.h"
+#include "core/localize/localizer.h"
+#include "tests/support/tiny_dataset.h"
+
+namespace noctua {
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+// A short rendered route at 256 x 192 (the public disparity range), its repeats at `hour`.
+testing::TinyDatasetOptions World(double hour) {
+  testing::TinyDatasetOptions o;
+  o.width = 256;
+  o.height = 192;
+  o.runs = 3;
+  o.frames = 10;
+  o.train_pairs = 2;
+  o.test_pairs = 6;
+  o.seed = 5;
+  o.first_repeat_hour = hour;
+  o.num_disparities = 48;
+  return o;
+}
+
+StereoFrame FrameAt(const UtiasDataset& d, const VertexId& v) {
+  StereoFrame fr;
+  fr.left = *ReadImageFile(d.layout.ImagePath(v, StereoSide::kLeft), 3);
+  fr.right = *ReadImageFile(d.layout.ImagePath(v, StereoSide::kRight), 3);
+  fr.calibration = d.calibration.stereo;
+  return fr;
+}
+
+struct Tally {
+  int pairs = 0, localized = 0, within = 0;  // within 0.25 m and 2 degrees of the truth
+};
+
+Tally Evaluate(const std::string& method, const testing::TinyDataset& tiny) {
+  UtiasDataset dataset = *ReadUtiasDataset(tiny.root);
+  Manifest manifest = *ReadManifest(tiny.manifest);
+  LocalizerSpec spec;
+  spec.method = method;
+  StatusOr<std::unique_ptr<Localizer>> loc = CreateLocalizer(spec, tiny.config);
+  EXPECT_TRUE(loc.ok()) << loc.status();
+  Tally t;
+  if (!loc.ok()) return t;
+  for (const Sample& s : manifest.test) {
+    StatusOr<LocalizationResult> r = (*loc)->Localize(
+        FrameAt(dataset, s.source), FrameAt(dataset, s.target), tiny.config.ransac);
+    EXPECT_TRUE(r.ok()) << r.status();
+    ++t.pairs;
+    if (!r.ok() || !r->localized()) continue;
+    ++t.localized;
+    const SE3& T = r->T_target_source.se3();
+    if (SE3::TranslationDistance(T, s.T_ts.se3()) < 0.25 &&
+        SE3::RotationAngle(T, s.T_ts.se3()) < 2 * kDeg) {
+      ++t.within;
+    }
+  }
+  return t;
+}
+
+// XFeat's keypoints go through the same disparity sampling, back-projection and RANSAC as the
+// classical rows: a wrong coordinate convention (x and y swapped, pixel corners for centres,
+// the resize scale) or a descriptor mismatch between the two frames leaves every pair far
+// from the truth.
+TEST(XFeatLocalizerTest, LocalizesRenderedDayAndNightPairs) {
+  for (const double hour : {12.5, 22.0}) {
+    SCOPED_TRACE(hour);
+    const testing::TinyDataset& tiny = GetTinyDataset(World(hour));
+    const Tally xfeat = Evaluate("xfeat", tiny);
+    const Tally sift = Evaluate("sift", tiny);
+    std::printf("repeats at %.1f h: xfeat %d / %d within 0.25 m and 2 deg (%d localized); sift "
+                "%d / %d (%d)\n",
+                hour, xfeat.within, xfeat.pairs, xfeat.localized, sift.within, sift.pairs,
+                sift.localized);
+    // Measured (2026-12-21): day xfeat 4 of 6, sift 4 of 6; night xfeat 4 of 6, sift 0 of 6.
+    ASSERT_GT(xfeat.pairs, 0);
+    EXPECT_GE(2 * xfeat.within, xfeat.pairs);
+    if (hour > 20) EXPECT_GT(xfeat.within, sift.within);
+  }
+}
+
+TEST(XFeatLocalizerTest, NamesItsWeightsAndRefusesOthersFrames) {
+  const testing::TinyDataset& tiny = GetTinyDataset(World(12.5));
+  LocalizerSpec spec;
+  spec.method = "xfeat";
+  StatusOr<std::unique_ptr<Localizer>> a = CreateLocalizer(spec, tiny.config);
+  StatusOr<std::unique_ptr<Localizer>> b = CreateLocalizer(spec, tiny.config);
+  ASSERT_TRUE(a.ok() && b.ok()) << a.status() << b.status();
+  EXPECT_EQ((*a)->method(), "xfeat");
+  EXPECT_EQ((*a)->model_version().rfind("xfeat@", 0), 0u) << (*a)->model_version();
+  EXPECT_EQ((*a)->model_version().size(), 6u + 12u);
+  UtiasDataset dataset = *ReadUtiasDataset(tiny.root);
+  Manifest manifest = *ReadManifest(tiny.manifest);
+  const Sample& s = manifest.test.at(0);
+  auto src = (*a)->Prepare(FrameAt(dataset, s.source), FrameRole::kSource);
+  auto tgt = (*b)->Prepare(FrameAt(dataset, s.target), FrameRole::kTarget);
+  ASSERT_TRUE(src.ok() && tgt.ok());
+  EXPECT_EQ((*a)->Match(**src, **tgt, tiny.config.ransac).status().code(),
+            StatusCode::kInvalidArgument);
+
+  NoctuaConfig config = tiny.config;
+  config.features.xfeat.weights = ::testing::TempDir() + "/missing/xfeat.ntf";
+  StatusOr<std::unique_ptr<Localizer>> missing = CreateLocalizer(spec, config);
+  ASSERT_EQ(missing.status().code(), StatusCode::kNotFound);
+  EXPECT_NE(missing.status().message().find("tools/fetch_xfeat.sh"), std::string::npos);
+  config.features.xfeat.top_k = 0;
+  EXPECT_EQ(CreateLocalizer(spec, config).status().code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace noctua
