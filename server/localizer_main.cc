@@ -37,6 +37,8 @@ namespace {
 struct LocalizerFlags {
   std::string method;
   std::string checkpoint;
+  std::string model_dir;
+  double max_checkpoint_mb = 4096;
   std::string device = "cpu";
   int workers = 2;
   int queue_size = 32;
@@ -63,6 +65,12 @@ void AddLocalizerFlags(CLI::App* app, LocalizerFlags* f) {
   app->add_option("--checkpoint", f->checkpoint,
                   "Model checkpoint to serve (not needed by the classical and pretrained "
                   "methods); SIGHUP reloads it from this path");
+  app->add_option("--model-dir", f->model_dir,
+                  "ReloadModel may load checkpoints from this directory only (regular files); "
+                  "empty: it may switch methods but not read a file a request names");
+  app->add_option("--max-checkpoint-mb", f->max_checkpoint_mb,
+                  "Largest checkpoint ReloadModel reads, MiB")
+      ->capture_default_str();
   app->add_option("--device", f->device, "Device for the networks (cpu, cuda, cuda:N)")
       ->capture_default_str();
   app->add_option("--workers", f->workers, "Threads computing requests")
@@ -225,6 +233,14 @@ int Main(int argc, char** argv) {
   options.limits.max_image_bytes = static_cast<int64_t>(flags.max_image_mb * 1048576.0);
   options.limits.max_ransac_iterations = flags.max_ransac_iterations;
   if (Status s = options.limits.Validate(); !s.ok()) return ReportFatal(kName, s);
+  if (!flags.model_dir.empty() && flags.model_dir[0] != '/') {
+    return ReportFatal(kName, InvalidArgumentError("--model-dir: must be an absolute path"));
+  }
+  if (!(flags.max_checkpoint_mb > 0)) {
+    return ReportFatal(kName, InvalidArgumentError("--max-checkpoint-mb: must be > 0"));
+  }
+  options.model_dir = flags.model_dir;
+  options.max_checkpoint_bytes = static_cast<int64_t>(flags.max_checkpoint_mb * 1048576.0);
   options.ransac = config->ransac;
   StatusOr<CameraMounting> mounting = config->camera.Mounting();
   if (!mounting.ok()) return ReportFatal(kName, mounting.status());

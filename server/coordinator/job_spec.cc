@@ -1,11 +1,11 @@
 #include "server/coordinator/job_spec.h"
 
 #include <cmath>
-#include <filesystem>
 
 #include <fmt/format.h>
 
 #include "core/config/config.h"
+#include "core/util/paths.h"
 
 namespace noctua {
 namespace {
@@ -24,20 +24,6 @@ Status Seconds(const char* field, double* v, double fallback) {
 bool IsNameChar(char c) {
   return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
          c == '-' || c == '_' || c == '.';
-}
-
-// Whether `path` lies inside `root` (both absolute), compared component by component after
-// lexical normalisation, so that "/data/../etc" and "/database" are not inside "/data".
-bool LexicallyInside(const std::string& path, const std::string& root) {
-  namespace fs = std::filesystem;
-  const fs::path p = fs::path(path).lexically_normal(), r = fs::path(root).lexically_normal();
-  auto pi = p.begin();
-  for (auto ri = r.begin(); ri != r.end(); ++ri) {
-    if (ri->empty()) continue;  // the trailing "" of "/data/"
-    if (pi == p.end() || *pi != *ri) return false;
-    ++pi;
-  }
-  return true;
 }
 
 // `flag` names the coordinator flag that set `root`, so the refusal says what to change.

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "core/util/paths.h"
 #include "proto/convert/status_convert.h"
 
 namespace noctua {
@@ -397,10 +398,31 @@ grpc::ServerUnaryReactor* LocalizationService::ReloadModel(grpc::CallbackServerC
   std::shared_ptr<const LoadedModel> current = models_->Current();
   LocalizerSpec spec = current ? current->spec : LocalizerSpec{};
   if (!request->method().empty()) spec.method = request->method();
-  if (!request->checkpoint().empty()) spec.checkpoint = request->checkpoint();
   if (spec.method.empty()) {
     Finish(reactor, "ReloadModel", start,
            InvalidArgumentError("method: required (no model is loaded to take it from)"));
+    return reactor;
+  }
+  // A client-named file is read only from the operator's model directory, and only a
+  // regular file of bounded size: never /etc/shadow, a FIFO or /dev/zero.
+  if (!request->checkpoint().empty()) {
+    Status confined =
+        options_.model_dir.empty()
+            ? PermissionDeniedError(
+                  "checkpoint: this server reads no checkpoint a request names (start it with "
+                  "--model-dir to allow ReloadModel to load from that directory)")
+            : CheckConfinedFile(request->checkpoint(), options_.model_dir,
+                                options_.max_checkpoint_bytes, "checkpoint");
+    if (!confined.ok()) {
+      metrics_->Increment(kLoads, {{"result", "refused"}});
+      Finish(reactor, "ReloadModel", start, confined);
+      return reactor;
+    }
+    spec.checkpoint = request->checkpoint();
+  }
+  if (reloading_.exchange(true)) {
+    Finish(reactor, "ReloadModel", start,
+           AbortedError("another ReloadModel is loading a model; retry when it has finished"));
     return reactor;
   }
   // Loading may take seconds: not on gRPC's callback thread.
@@ -412,6 +434,7 @@ grpc::ServerUnaryReactor* LocalizationService::ReloadModel(grpc::CallbackServerC
       response->set_model_version(models_->Current()->localizer->model_version());
       response->set_previous_model_version(previous);
     }
+    reloading_ = false;
     Finish(reactor, "ReloadModel", start, r);
   });
   return reactor;

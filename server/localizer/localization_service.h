@@ -14,6 +14,7 @@
 #ifndef NOCTUA_SERVER_LOCALIZER_LOCALIZATION_SERVICE_H_
 #define NOCTUA_SERVER_LOCALIZER_LOCALIZATION_SERVICE_H_
 
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <functional>
@@ -44,6 +45,10 @@ struct LocalizationServiceOptions {
   LocalizationLimits limits;  // size_multiple is taken from the serving model
   RansacOptions ransac;       // defaults for fields a request leaves unset
   CameraMounting mounting = CameraMounting::InTheDark();  // for the vehicle-frame pose
+  // ReloadModel may name checkpoints only inside this directory (regular files of at most
+  // max_checkpoint_bytes); empty: it may switch methods but names no file.
+  std::string model_dir;
+  int64_t max_checkpoint_bytes = int64_t{4} << 30;
   // Called after every successful model load (from the loading thread), e.g. to set health.
   std::function<void(const LoadedModel&)> on_load;
 };
@@ -109,6 +114,7 @@ class LocalizationService final : public v1::Localization::CallbackService {
   WorkQueue queue_;
   std::mutex admin_mu_;
   std::vector<std::thread> admin_threads_;  // ReloadModel calls
+  std::atomic<bool> reloading_{false};      // one ReloadModel at a time
 };
 
 }  // namespace noctua

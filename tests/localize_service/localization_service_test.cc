@@ -8,11 +8,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include "client/remote_localizer.h"
 #include "core/data/image_codec.h"
@@ -511,7 +513,9 @@ TEST(LocalizationServiceTest, ARequestWhoseDeadlinePassedInTheQueueIsNotComputed
 
 TEST(LocalizationServiceTest, HotReloadKeepsRunningRequestsAndRefusesBrokenCheckpoints) {
   const std::string token = "reload-token-123";
-  ServiceHarness h(ServiceHarness::DefaultOptions(), token);
+  LocalizationServiceOptions options = ServiceHarness::DefaultOptions();
+  options.model_dir = ::testing::TempDir();
+  ServiceHarness h(options, token);
   const v1::LocalizePairRequest good = PngRequest(MakeTestPair());
   auto reload = [&](const std::string& method, const std::string& checkpoint,
                     v1::ReloadModelResponse* response) {
@@ -557,6 +561,72 @@ TEST(LocalizationServiceTest, HotReloadKeepsRunningRequestsAndRefusesBrokenCheck
   EXPECT_EQ(after.outcome(), v1::OUTCOME_LOCALIZED);
   EXPECT_EQ(h.metrics().Value("noctua_localizer_model_loads_total", {{"result", "refused"}}), 3);
   EXPECT_EQ(h.metrics().Value("noctua_localizer_model_loads_total", {{"result", "ok"}}), 2);
+}
+
+// ReloadModel reads only regular files of bounded size inside --model-dir: a path elsewhere
+// (also through "..", a symbolic link or a sibling directory with the same prefix) is
+// PERMISSION_DENIED without revealing whether it exists; a FIFO and an oversized file are
+// FAILED_PRECONDITION without being opened. The served model stays.
+TEST(LocalizationServiceTest, ReloadModelReadsOnlyRegularFilesInsideTheModelDirectory) {
+  namespace fs = std::filesystem;
+  const std::string token = "reload-token-456";
+  const std::string dir = ::testing::TempDir() + "/noctua_models";
+  fs::remove_all(dir);
+  fs::remove_all(dir + "-sibling");
+  fs::create_directories(dir);
+  fs::create_directories(dir + "-sibling");
+  std::ofstream(dir + "/big.ckpt", std::ios::binary) << std::string(4096, 'x');
+  std::ofstream(dir + "-sibling/other.ckpt", std::ios::binary) << "x";
+  fs::create_symlink("/etc/passwd", dir + "/link.ckpt");
+  ASSERT_EQ(mkfifo((dir + "/fifo.ckpt").c_str(), 0600), 0);
+  LocalizationServiceOptions options = ServiceHarness::DefaultOptions();
+  options.model_dir = dir;
+  options.max_checkpoint_bytes = 1024;
+  ServiceHarness h(options, token);
+  const auto reload = [&](const std::string& checkpoint) {
+    grpc::ClientContext ctx;
+    ctx.AddMetadata("authorization", "Bearer " + token);
+    v1::ReloadModelRequest request;
+    request.set_method("featnet");
+    request.set_checkpoint(checkpoint);
+    v1::ReloadModelResponse response;
+    return h.stub().ReloadModel(&ctx, request, &response);
+  };
+  for (const std::string& path :
+       {std::string("/etc/shadow"), std::string("/proc/self/environ"),
+        std::string("/no/such/file"), dir + "/../noctua_models-sibling/other.ckpt",
+        dir + "-sibling/other.ckpt", std::string("relative.ckpt"), dir + "/link.ckpt"}) {
+    const grpc::Status s = reload(path);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::PERMISSION_DENIED) << path << ": "
+                                                                   << s.error_message();
+  }
+  for (const std::string& path : {dir + "/fifo.ckpt", dir + "/big.ckpt", dir}) {
+    const grpc::Status s = reload(path);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << path << ": "
+                                                                     << s.error_message();
+  }
+  EXPECT_EQ(reload(dir + "/missing.ckpt").error_code(), grpc::StatusCode::NOT_FOUND);
+
+  // Without --model-dir no named file is read at all; switching methods still works.
+  ServiceHarness closed(ServiceHarness::DefaultOptions(), token);
+  grpc::ClientContext ctx;
+  ctx.AddMetadata("authorization", "Bearer " + token);
+  v1::ReloadModelRequest request;
+  request.set_method("featnet");
+  request.set_checkpoint(dir + "/big.ckpt");
+  v1::ReloadModelResponse response;
+  EXPECT_EQ(closed.stub().ReloadModel(&ctx, request, &response).error_code(),
+            grpc::StatusCode::PERMISSION_DENIED);
+  grpc::ClientContext ctx2;
+  ctx2.AddMetadata("authorization", "Bearer " + token);
+  request.set_method("orb");
+  request.clear_checkpoint();
+  ASSERT_TRUE(closed.stub().ReloadModel(&ctx2, request, &response).ok());
+  EXPECT_EQ(response.model_version(), "orb@builtin");
+
+  v1::LocalizePairResponse after;
+  ASSERT_TRUE(h.LocalizePair(PngRequest(MakeTestPair()), &after, 60, token).ok());
+  EXPECT_EQ(after.model_version(), "sift@builtin");
 }
 
 TEST(LocalizationServiceTest, TheTokenIsEnforcedAndNeverEchoed) {

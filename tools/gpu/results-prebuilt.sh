@@ -8,11 +8,13 @@
 # started, packing what exists into OUT_DIR:
 #   1. unpacks .gpu/prebuilt.tar.xz, the photographs of .gpu/extra.tgz and the ImageNet
 #      VGG16 of .gpu/vgg16_half.npz (tools/gpu/vgg16_half.py pack; once per machine; carry
-#      all three: without the last the networks start from seeded random weights);
+#      all three: without the last the networks start from seeded random weights), and uses
+#      .gpu/xfeat.ntf for the pretrained XFeat row when it is carried too;
 #   2. renders the two worlds of tools/results/run.sh --scale gpu on the CPU cores;
 #   3. trains featnet, joint and transnet-surf side by side on the GPU, TRAIN_S seconds each
 #      (default: what the deadline leaves after the evaluations), while SURF, SIFT and ORB are
-#      evaluated on the CPU cores; then evaluates the three on both worlds;
+#      evaluated on the CPU cores (and XFeat on the GPU); then evaluates the three on both
+#      worlds;
 #   4. (a later call) trains the rows that sit in front of the trained FeatNet, side by side,
 #      and evaluates them; then Figure 4.
 # OUT_DIR receives results.tgz (configs, logs, training logs with validation curves,
@@ -57,6 +59,9 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
       log "cannot unpack .gpu/vgg16_half.npz: seeded random VGG16"
   fi
   if [ -f "$vgg" ]; then export NOCTUA_VGG16_WEIGHTS="$vgg"; log "VGG16: ImageNet ($vgg)"; fi
+  # The pretrained XFeat row (tools/fetch_xfeat.sh; carry .gpu/xfeat.ntf): run.sh evaluates it
+  # with the classical rows when the weights are there.
+  if [ -f "$root/.gpu/xfeat.ntf" ]; then export NOCTUA_WEIGHTS_DIR="$root/.gpu"; fi
   export NCCL_NVLS_ENABLE=0 TORCH_SYMM_MEM_DISABLE_MULTICAST=1 NVSHMEM_DISABLE_NVLS=1
   R=(env NOCTUA_BIN="$pre/bin" bash "$root/tools/results/run.sh" --scale "$scale" --out "$res"
      --device "$device")
@@ -64,7 +69,7 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
   # The classical rows need only the CPU: one thread each, beside the trainings' loaders.
   classical=""
   if room "$(left)" "the classical rows"; then
-    OMP_NUM_THREADS=1 "${R[@]}" --phases eval --only surf,sift,orb --jobs 3 \
+    OMP_NUM_THREADS=1 "${R[@]}" --phases eval --only surf,sift,orb,xfeat --jobs 4 \
       --deadline-s "$(left)" > "$res/logs/classical.out" 2>&1 & classical=$!
   fi
 

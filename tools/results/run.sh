@@ -209,6 +209,8 @@ evaluate() {  # evaluate WORLD METHOD
   if [[ " ${learned[*]} " == *" $m "* ]]; then
     [ -f "$out/train/$m/$m.ckpt" ] || { log "eval $wd $m: no checkpoint, skipped"; return 0; }
     args=(--checkpoint "$m=$out/train/$m/$m.ckpt" --device "$device")
+  elif [ "$m" = xfeat ]; then
+    args=(--device "$device")  # a network too: on the device the learned rows use
   fi
   spawn "eval-$wd-$m" "$bin/noctua" --config "$out/config-A.json" eval --data "$out/world-$wd" \
     --manifest "$out/world-$wd/manifest.txt" --method "$m" "${args[@]}" --json "$j" \

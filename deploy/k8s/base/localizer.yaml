@@ -35,6 +35,7 @@ spec:
             - --config=/etc/noctua/config/config.json
             - --method=joint
             - --checkpoint=/shared/models/joint.nck
+            - --model-dir=/shared/models
             - --device=cpu
             - --listen=0.0.0.0:50052
             - --workers=4
