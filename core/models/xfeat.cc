@@ -4,6 +4,7 @@
 #include <cstdlib>
 
 #include <ATen/ATen.h>
+#include <c10/core/GradMode.h>
 #include <fmt/format.h>
 
 #include "core/models/tensor_checks.h"
@@ -146,7 +147,7 @@ at::Tensor XFeat::Basic(const at::Tensor& x, const std::string& prefix, int stri
 }
 
 XFeatMaps XFeat::Forward(const at::Tensor& image) const {
-  at::NoGradGuard no_grad;
+  c10::NoGradGuard no_grad;
   at::Tensor x = image.size(1) == 1 ? image : image.mean(1, /*keepdim=*/true);
   x = at::instance_norm(x, {}, {}, {}, {}, /*use_input_stats=*/true, 0.1, kNormEps,
                         /*cudnn_enabled=*/false);
@@ -191,7 +192,7 @@ StatusOr<XFeatKeypoints> XFeat::Detect(const at::Tensor& image, int top_k,
     return InvalidArgumentError("XFeat: top_k must be >= 1 and the threshold in [0, 1)");
   }
   return CatchTorchErrors("XFeat", [&]() -> StatusOr<XFeatKeypoints> {
-    at::NoGradGuard no_grad;
+    c10::NoGradGuard no_grad;
     const int64_t H = image.size(2), W = image.size(3);
     const int64_t h = H / 32 * 32, w = W / 32 * 32;
     const at::Tensor x = at::upsample_bilinear2d(image.to(device_, at::kFloat), {h, w},
@@ -232,7 +233,7 @@ std::vector<std::pair<int, int>> MutualNearestNeighbours(const at::Tensor& a, co
                                                          double min_cossim) {
   std::vector<std::pair<int, int>> out;
   if (a.size(0) == 0 || b.size(0) == 0) return out;
-  at::NoGradGuard no_grad;
+  c10::NoGradGuard no_grad;
   // Two products, as the package computes them (not one and its transpose).
   const auto [best12, match12] = at::matmul(a, b.t()).max(1);
   const at::Tensor match21 = std::get<1>(at::matmul(b, a.t()).max(1));
