@@ -415,6 +415,7 @@ grpc::ServerUnaryReactor* LocalizationService::ReloadModel(grpc::CallbackServerC
                                 options_.max_checkpoint_bytes, "checkpoint");
     if (!confined.ok()) {
       metrics_->Increment(kLoads, {{"result", "refused"}});
+      spdlog::warn("ReloadModel refused: {}", confined.ToString());
       Finish(reactor, "ReloadModel", start, confined);
       return reactor;
     }

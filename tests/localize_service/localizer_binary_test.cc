@@ -325,7 +325,8 @@ TEST(LocalizerBinaryTest, TlsAndTokenAreEnforcedAndTheTokenIsNeverLogged) {
   const std::string token = "tok-8d1f0e2a77";
   ASSERT_TRUE(WriteFileAtomic(dir + "/token", token + "\n").ok());
   LocalizerProcess server({"--method", "sift", "--tls-cert", dir + "/cert.pem", "--tls-key",
-                    dir + "/key.pem", "--token-file", dir + "/token", "--log-level", "debug"});
+                    dir + "/key.pem", "--token-file", dir + "/token", "--model-dir", dir,
+                    "--log-level", "debug"});
   ASSERT_GT(server.port(), 0) << server.log();
   const std::string cli = kBin + "/noctua --log-level warn" + Join(kRigSettings) + " localize" +
                           LocalizeArgs() + " --json --server " + server.address();
