@@ -156,6 +156,11 @@ void PrintStatus(const v1::JobStatus& st) {
                 static_cast<long long>(st.last_checkpoint().epoch()),
                 st.last_checkpoint().path().c_str());
   }
+  for (const v1::RejectedCheckpoint& r : st.rejected_checkpoints()) {
+    std::printf("  set aside       step %lld: %s (%s could not load it: %s)\n",
+                static_cast<long long>(r.checkpoint().global_step()),
+                r.checkpoint().path().c_str(), r.reported_by().c_str(), r.reason().c_str());
+  }
 }
 
 int Fail(const char* what, const Status& s) { return ReportFatal(what, s); }

@@ -21,7 +21,7 @@ int main(int argc, char** argv) {
   std::string state_dir = "noctua-state";
   std::string token_file;
   bool no_auth = false;
-  std::string verify = "size";
+  std::string verify = "crc32";
   bool salvage_journal = false;
   TlsFlags tls;
   AddCommonFlags(&app, &common);
@@ -34,7 +34,8 @@ int main(int argc, char** argv) {
   app.add_flag("--no-auth", no_auth,
                "Accept RPCs without a token (only for closed networks and tests)");
   app.add_option("--verify-checkpoints", verify,
-                 "What to check of a committed checkpoint file: none, size or crc32")
+                 "What to check of a committed checkpoint file: none, size or crc32 (reads the "
+                 "whole file once per commit)")
       ->capture_default_str()
       ->check(CLI::IsMember({"none", "size", "crc32"}));
   app.add_flag("--salvage-journal", salvage_journal,

@@ -125,15 +125,16 @@ void Worker::LeaveQuietly(const v1::WorkerScope& scope, const std::string& reaso
 }
 
 Status Worker::Run() {
-  int64_t failed_round = 0;
+  int64_t failed_round = 0, unloadable_restore_step = 0;
   std::string reason;
   while (!stop_) {
-    StatusOr<v1::JoinResponse> joined = JoinUntilAssigned(failed_round, reason);
+    StatusOr<v1::JoinResponse> joined =
+        JoinUntilAssigned(failed_round, reason, unloadable_restore_step);
     if (!joined.ok()) {
       if (stop_) break;
       return joined.status();
     }
-    failed_round = 0;
+    failed_round = unloadable_restore_step = 0;
     reason.clear();
     switch (joined->outcome()) {
       case v1::JoinResponse::NO_JOB:
@@ -172,6 +173,12 @@ Status Worker::Run() {
         failed_round = joined->round();
         reason = r.why;
         continue;
+      case RoundResult::kBadRestore:
+        spdlog::error("round {}: {}; telling the coordinator", joined->round(), r.why);
+        failed_round = joined->round();
+        unloadable_restore_step = joined->restore().global_step();
+        reason = r.why;
+        continue;
       case RoundResult::kStopped:
         LeaveQuietly(scope, "stop requested", false);
         return Status::Ok();
@@ -188,7 +195,8 @@ Status Worker::Run() {
 }
 
 StatusOr<v1::JoinResponse> Worker::JoinUntilAssigned(int64_t failed_round,
-                                                      const std::string& reason) {
+                                                      const std::string& reason,
+                                                      int64_t unloadable_restore_step) {
   v1::JoinRequest req;
   req.set_worker_id(worker_id_);
   req.set_name(options_.name);
@@ -197,6 +205,7 @@ StatusOr<v1::JoinResponse> Worker::JoinUntilAssigned(int64_t failed_round,
   req.set_device(options_.device);
   req.set_failed_round(failed_round);
   req.set_reason(reason);
+  req.set_unloadable_restore_step(unloadable_restore_step);
   req.set_wait_ms(2000);
   while (true) {
     if (stop_) return CancelledError("stop requested");
@@ -205,6 +214,7 @@ StatusOr<v1::JoinResponse> Worker::JoinUntilAssigned(int64_t failed_round,
     worker_id_ = resp.worker_id();
     req.set_worker_id(worker_id_);
     req.set_failed_round(0);
+    req.set_unloadable_restore_step(0);
     req.clear_reason();
     if (!resp.job_id().empty()) {
       job_id_ = resp.job_id();
@@ -236,15 +246,26 @@ Status Worker::PrepareModel(const v1::JoinResponse& a, const NoctuaConfig& confi
   }
   model_ = std::move(*m);
   if (restore.path().empty()) return Status::Ok();
-  *failure = RoundResult::kFatal;  // this worker cannot take part without the checkpoint
+  // A file this worker cannot read at all (missing, no permission) is its own problem: it
+  // cannot take part. A file it reads but finds damaged is the checkpoint's: the coordinator
+  // sets it aside and restores an older one.
+  *failure = RoundResult::kFatal;
   StatusOr<uint32_t> crc = FileCrc32(restore.path());
   if (!crc.ok()) return crc.status().WithContext("restore checkpoint");
+  *failure = RoundResult::kBadRestore;
   if (*crc != restore.crc32()) {
     return DataLossError(fmt::format("restore checkpoint {}: crc32 {:08x}, committed as {:08x}",
                                      restore.path(), *crc, restore.crc32()));
   }
   int64_t epoch = 0, step = 0;
-  NOCTUA_RETURN_IF_ERROR(model_->Load(restore.path(), &epoch, &step));
+  if (Status s = model_->Load(restore.path(), &epoch, &step); !s.ok()) {
+    model_.reset();
+    // DATA_LOSS: truncated or failing its own checksums. Anything else (a file of another
+    // format version, tensors this model does not have) is no damage but a mismatch between
+    // this worker and the job, which an older checkpoint would not cure.
+    if (s.code() != StatusCode::kDataLoss) *failure = RoundResult::kFatal;
+    return s.WithContext("restore checkpoint " + restore.path());
+  }
   if (step != restore.global_step() || epoch != restore.epoch()) {
     model_.reset();
     return DataLossError(fmt::format("{} holds epoch {} step {}, committed as epoch {} step {}",

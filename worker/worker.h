@@ -60,12 +60,15 @@ class Worker {
 
  private:
   struct RoundResult {
-    enum Kind { kDone, kFailed, kStopped, kUnrunnable, kFatal } kind;
+    // kBadRestore: the round's restore checkpoint is not intact; the coordinator is told so
+    // with the next Join and restores an older one.
+    enum Kind { kDone, kFailed, kStopped, kUnrunnable, kFatal, kBadRestore } kind;
     std::string why;
     Status status;
   };
 
-  StatusOr<v1::JoinResponse> JoinUntilAssigned(int64_t failed_round, const std::string& reason);
+  StatusOr<v1::JoinResponse> JoinUntilAssigned(int64_t failed_round, const std::string& reason,
+                                               int64_t unloadable_restore_step);
   RoundResult RunRound(const v1::JoinResponse& assigned);
   RoundResult Train(const v1::JoinResponse& assigned, const v1::WorkerScope& scope,
                     const NoctuaConfig& config, CommGroup* group);

@@ -19,6 +19,7 @@ constexpr std::chrono::milliseconds kMaxCallWait(10000);
 constexpr std::chrono::milliseconds kWaitSlice(100);
 constexpr size_t kMaxEvents = 512;
 constexpr size_t kRateWindow = 32;
+constexpr size_t kKeptRejections = 8;  // JobStatus.rejected_checkpoints
 
 std::chrono::steady_clock::duration Seconds(double s) {
   return std::chrono::duration_cast<std::chrono::steady_clock::duration>(
@@ -169,6 +170,28 @@ Status JobStore::Apply(const v1::JournalRecord& r, bool replaying) {
       }
       return Status::Ok();
     }
+    case v1::JournalRecord::kRejected: {
+      const v1::CheckpointRef& bad = r.rejected().checkpoint();
+      for (size_t i = 0; i < job->committed.size(); ++i) {
+        if (job->committed[i].global_step() == bad.global_step() &&
+            job->committed[i].path() == bad.path()) {
+          job->committed.erase(job->committed.begin() + static_cast<std::ptrdiff_t>(i));
+          job->commit_records.erase(job->commit_records.begin() + static_cast<std::ptrdiff_t>(i));
+          break;
+        }
+      }
+      // Progress goes back to the restore point the next round starts from.
+      if (job->committed.empty()) {
+        job->global_step = job->epoch = job->step_in_epoch = 0;
+      } else {
+        job->global_step = job->committed.back().global_step();
+        job->epoch = job->committed.back().epoch();
+        job->step_in_epoch = job->committed.back().step_in_epoch();
+      }
+      job->rejected_records.push_back(r);
+      while (job->rejected_records.size() > kKeptRejections) job->rejected_records.pop_front();
+      return Status::Ok();
+    }
     case v1::JournalRecord::kState: {
       job->state = r.state().state();
       job->message = r.state().message();
@@ -189,6 +212,7 @@ std::vector<v1::JournalRecord> JobStore::LiveRecords() const {
     out.push_back(job.submitted_record);
     if (job.round_record) out.push_back(*job.round_record);
     for (const auto& c : job.commit_records) out.push_back(c);
+    for (const auto& c : job.rejected_records) out.push_back(c);
     if (job.state_record) out.push_back(*job.state_record);
   }
   std::sort(out.begin(), out.end(),
@@ -249,6 +273,9 @@ v1::JobStatus JobStore::StatusOf(const Job& job) const {
                          ? static_cast<double>(remaining * job.plan.schedule.global_batch) / rate
                          : -1);
   if (!job.committed.empty()) *st.mutable_last_checkpoint() = job.committed.back();
+  for (const v1::JournalRecord& r : job.rejected_records) {
+    *st.add_rejected_checkpoints() = r.rejected();
+  }
   st.set_rounds_started(job.rounds_started);
   st.set_submit_time(job.submit_time);
   st.set_start_time(job.start_time);
@@ -314,6 +341,34 @@ void JobStore::EndRound(Job* job, const std::string& why, const std::string& cul
   job->min_reached_at.reset();
   if (!Terminal(job->state)) job->state = v1::JOB_PENDING;
   AddEvent(job, v1::JobEvent::MEMBERSHIP, fmt::format("round {} ended: {}", job->round, why));
+}
+
+void JobStore::RejectRestore(Job* job, const Worker& reporter, int64_t step,
+                             const std::string& why) {
+  // Members trust each other (they share the token): one member's report is enough, and
+  // each report removes one commit, so a worker that cannot read anything intact sends the
+  // job back to its initial state at worst, never into a loop.
+  if (job->committed.empty() || job->committed.back().global_step() != step) return;
+  v1::JournalRecord rec;
+  rec.set_job_id(job->id);
+  v1::RejectedCheckpoint* bad = rec.mutable_rejected();
+  *bad->mutable_checkpoint() = job->committed.back();
+  bad->set_reason(why.substr(0, 1024));
+  bad->set_reported_by(reporter.name);
+  bad->set_time(WallNow());
+  const std::string path = job->committed.back().path();
+  if (Status s = Persist(std::move(rec)); !s.ok()) {
+    spdlog::error("{}: cannot set aside checkpoint step {}: {}", job->id, step, s.ToString());
+    return;
+  }
+  const std::string next = job->committed.empty()
+                               ? std::string("the initial state")
+                               : fmt::format("step {}", job->committed.back().global_step());
+  spdlog::warn("{}: checkpoint step {} ({}) set aside, {} could not load it: {}; the next round "
+               "restores {}", job->id, step, path, reporter.name, why, next);
+  AddEvent(job, v1::JobEvent::CHECKPOINT,
+           fmt::format("checkpoint step {} set aside ({} could not load it: {}); the next round "
+                       "restores {}", step, reporter.name, why, next));
 }
 
 void JobStore::MaybeFormRound(Job* job) {
@@ -606,6 +661,9 @@ StatusOr<v1::JoinResponse> JobStore::Join(const v1::JoinRequest& req,
   if (w.state == WorkerState::kMember && !w.job_id.empty()) {
     Job* old = jobs_.at(w.job_id).get();
     if (old->round_active && req.failed_round() == old->round) {
+      if (req.unloadable_restore_step() > 0) {
+        RejectRestore(old, w, req.unloadable_restore_step(), req.reason());
+      }
       EndRound(old,
                fmt::format("{} (rank {}) abandoned it: {}", w.name, w.rank,
                            req.reason().empty() ? "no reason given" : req.reason()),

@@ -47,8 +47,8 @@ enum class CheckpointVerification { kNone, kSize, kCrc32 };
 struct JobStoreOptions {
   std::string state_dir;  // journal and snapshot live here
   // What the coordinator checks of a committed checkpoint file (it must see the storage
-  // for kSize and kCrc32).
-  CheckpointVerification verify = CheckpointVerification::kSize;
+  // for kSize and kCrc32). Workers check the crc32 again before they restore one.
+  CheckpointVerification verify = CheckpointVerification::kCrc32;
   int64_t compact_after_records = 2000;
   // Start from the whole records before damage in the journal instead of refusing to
   // (JournalOpenOptions::salvage; --salvage-journal).
@@ -147,6 +147,7 @@ class JobStore {
     v1::JournalRecord submitted_record;
     std::optional<v1::JournalRecord> round_record, state_record;
     std::deque<v1::JournalRecord> commit_records;
+    std::deque<v1::JournalRecord> rejected_records;  // the last kKeptRejections, oldest first
   };
 
   JobStore(JobStoreOptions options, std::unique_ptr<Journal> journal);
@@ -168,6 +169,10 @@ class JobStore {
   Status FailJob(Job* job, const std::string& why);
   Status SetTerminal(Job* job, v1::JobState state, const std::string& why);
   void EndRound(Job* job, const std::string& why, const std::string& culprit);
+  // A member of the job's current round could not load its restore checkpoint (at
+  // global step `step`): journals the rejection, so that the next round restores the commit
+  // before it. A report about anything but the newest commit changes nothing.
+  void RejectRestore(Job* job, const Worker& reporter, int64_t step, const std::string& why);
   void MaybeFormRound(Job* job);
   Job* PickJobFor(const Worker& w);
   // Checks a member's scope: the job and worker on success.

@@ -33,6 +33,7 @@ class JobStoreTest : public ::testing::Test {
     JobStoreOptions o;
     o.state_dir = dir_ + "/state";
     o.roots = roots_;
+    o.compact_after_records = compact_after_;
     o.clock = [this] { return now_; };
     auto s = JobStore::Open(o);
     ASSERT_TRUE(s.ok()) << s.status();
@@ -61,13 +62,15 @@ class JobStoreTest : public ::testing::Test {
     return st.ok() ? st->job_id() : "";
   }
   v1::JoinResponse Join(const std::string& worker_id, const std::string& job = "",
-                        int64_t failed_round = 0) {
+                        int64_t failed_round = 0, int64_t unloadable_restore_step = 0) {
     v1::JoinRequest r;
     r.set_worker_id(worker_id);
     r.set_name(worker_id);
     r.set_job_id(job);
     r.set_host("127.0.0.1");
     r.set_failed_round(failed_round);
+    r.set_unloadable_restore_step(unloadable_restore_step);
+    if (unloadable_restore_step > 0) r.set_reason("crc32 mismatch (test)");
     auto resp = store_->Join(r, milliseconds(0), {});
     EXPECT_TRUE(resp.ok()) << resp.status();
     return resp.ok() ? *resp : v1::JoinResponse();
@@ -107,6 +110,7 @@ class JobStoreTest : public ::testing::Test {
   std::string dir_;
   std::chrono::steady_clock::time_point now_{std::chrono::hours(1000)};
   JobPathRoots roots_;
+  int64_t compact_after_ = 2000;
   std::unique_ptr<JobStore> store_;
 };
 
@@ -421,6 +425,78 @@ TEST_F(JobStoreTest, RestartFinishesAJobWhoseFinalCommitWasTheLastRecord) {
   ASSERT_TRUE(CommitAt(other, "b", 1, 1, 0, 5).ok());
   Reopen();
   EXPECT_EQ(store_->Get(other)->state(), v1::JOB_PENDING);
+}
+
+// A member that cannot load the round's restore checkpoint intact says so when it joins
+// again: the checkpoint is set aside (journaled, listed in the status), the next round
+// restores the commit before it, and after the last one the initial state.
+TEST_F(JobStoreTest, AnUnloadableRestoreCheckpointFallsBackToTheCommitBeforeIt) {
+  const std::string job = Submit(Spec(1, 1));
+  ASSERT_EQ(Join("a").outcome(), v1::JoinResponse::ASSIGNED);
+  ASSERT_TRUE(CommitAt(job, "a", 1, 0, 3, 3).ok());
+  ASSERT_TRUE(CommitAt(job, "a", 1, 1, 0, 5).ok());
+  v1::JoinResponse r2 = Join("a", job, /*failed_round=*/1);
+  ASSERT_EQ(r2.outcome(), v1::JoinResponse::ASSIGNED);
+  ASSERT_EQ(r2.restore().global_step(), 5);
+  uint64_t cursor = 0;
+  ASSERT_TRUE(store_->WatchNext(job, &cursor, milliseconds(0), {}).ok());  // the snapshot
+
+  // A report about a step that is not the round's restore point only ends the round.
+  v1::JoinResponse r3 = Join("a", job, 2, /*unloadable_restore_step=*/3);
+  ASSERT_EQ(r3.round(), 3);
+  EXPECT_EQ(r3.restore().global_step(), 5);
+  EXPECT_EQ(store_->Get(job)->rejected_checkpoints_size(), 0);
+
+  v1::JoinResponse r4 = Join("a", job, 3, /*unloadable_restore_step=*/5);
+  ASSERT_EQ(r4.outcome(), v1::JoinResponse::ASSIGNED);
+  EXPECT_EQ(r4.restore().global_step(), 3);
+  EXPECT_EQ(r4.restore().epoch(), 0);
+  auto st = store_->Get(job);
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->last_checkpoint().global_step(), 3);
+  EXPECT_EQ(st->global_step(), 3);
+  ASSERT_EQ(st->rejected_checkpoints_size(), 1);
+  EXPECT_EQ(st->rejected_checkpoints(0).checkpoint().global_step(), 5);
+  EXPECT_EQ(st->rejected_checkpoints(0).reported_by(), "a");
+  EXPECT_NE(st->rejected_checkpoints(0).reason().find("crc32"), std::string::npos);
+  auto events = store_->WatchNext(job, &cursor, milliseconds(0), {});
+  ASSERT_TRUE(events.ok());
+  bool told = false;
+  for (const v1::JobEvent& e : *events) {
+    told |= e.text().find("checkpoint step 5 set aside") != std::string::npos &&
+            e.text().find("restores step 3") != std::string::npos;
+  }
+  EXPECT_TRUE(told);
+
+  // The rejection survives a restart, from the log and from a compacted snapshot.
+  int rejections = 1;
+  for (int64_t compact : {int64_t{2000}, int64_t{1}}) {
+    compact_after_ = compact;
+    Reopen();
+    st = store_->Get(job);
+    ASSERT_TRUE(st.ok());
+    EXPECT_EQ(st->last_checkpoint().global_step(), 3) << compact;
+    ASSERT_EQ(st->rejected_checkpoints_size(), rejections) << compact;
+    EXPECT_EQ(st->rejected_checkpoints(0).checkpoint().global_step(), 5);
+    ASSERT_EQ(Join("a", job).outcome(), v1::JoinResponse::ASSIGNED);
+    EXPECT_EQ(Join("a", job).restore().global_step(), 3) << compact;
+    // Training goes on from step 3 and commits step 5 again (the same file name).
+    const int64_t round = store_->Get(job)->round();
+    ASSERT_TRUE(CommitAt(job, "a", round, 1, 0, 5).ok()) << compact;
+    EXPECT_EQ(store_->Get(job)->last_checkpoint().global_step(), 5);
+    ASSERT_EQ(Join("a", job, round, 5).restore().global_step(), 3);
+    ++rejections;
+  }
+
+  // With no commit left, the next round starts from the initial state.
+  const int64_t round = store_->Get(job)->round();
+  v1::JoinResponse fresh = Join("a", job, round, 3);
+  ASSERT_EQ(fresh.outcome(), v1::JoinResponse::ASSIGNED);
+  EXPECT_TRUE(fresh.restore().path().empty());
+  st = store_->Get(job);
+  EXPECT_EQ(st->global_step(), 0);
+  EXPECT_TRUE(st->last_checkpoint().path().empty());
+  EXPECT_EQ(st->rejected_checkpoints_size(), 4);
 }
 
 TEST_F(JobStoreTest, CancelAndUnrunnableAndMaxWaitEndJobs) {

@@ -9,6 +9,7 @@
 #include <signal.h>
 
 #include <filesystem>
+#include <fstream>
 #include <set>
 #include <thread>
 
@@ -239,6 +240,67 @@ TEST(ServiceTest, SigtermMakesAWorkerLeaveAndTheJobContinues) {
     }
   }
   CheckResult(cluster, job, 1);
+}
+
+// The newest committed checkpoint is damaged on storage while no worker runs (one flipped
+// byte): the workers of the next round find its crc32 wrong, the coordinator sets it aside
+// (the job's status says so) and they restore the commit before it; the job then trains to
+// the same parameters as a single process replaying what was committed.
+TEST(ServiceTest, ADamagedNewestCheckpointIsSetAsideAndTrainingResumesFromTheOneBefore) {
+  Cluster cluster("badcheckpoint");
+  cluster.StartCoordinator();
+  Job job;
+  job.samples = 2000;
+  job.heartbeat_timeout = 3;  // the killed round ends soon
+  StatusOr<std::string> id = cluster.Submit(job.Spec(cluster.dir() + "/ck"));
+  ASSERT_TRUE(id.ok()) << id.status();
+  for (int w = 0; w < 2; ++w) cluster.StartWorker("w" + std::to_string(w), {"--job", *id});
+  ASSERT_TRUE(cluster
+                  .WaitFor(*id, [](const v1::JobStatus& s) {
+                    return s.last_checkpoint().global_step() >= 16;
+                  }, 120)
+                  .ok());
+  // Frozen, the workers commit nothing more: the status names the newest commit for good.
+  for (int w = 0; w < 2; ++w) cluster.worker("w" + std::to_string(w))->Signal(SIGSTOP);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  StatusOr<v1::JobStatus> frozen = cluster.Get(*id);
+  ASSERT_TRUE(frozen.ok()) << frozen.status();
+  const v1::CheckpointRef bad = frozen->last_checkpoint();
+  for (int w = 0; w < 2; ++w) {
+    cluster.worker("w" + std::to_string(w))->Signal(SIGKILL);
+    EXPECT_EQ(cluster.worker("w" + std::to_string(w))->Wait(10), 128 + SIGKILL);
+  }
+  {
+    std::fstream f(bad.path(), std::ios::in | std::ios::out | std::ios::binary);
+    ASSERT_TRUE(f.good()) << bad.path();
+    f.seekg(bad.size_bytes() / 2);
+    char c = 0;
+    f.read(&c, 1);
+    c = static_cast<char>(c ^ 0x10);
+    f.seekp(bad.size_bytes() / 2);
+    f.write(&c, 1);
+  }
+  for (int w = 2; w < 4; ++w) cluster.StartWorker("w" + std::to_string(w), {"--job", *id});
+
+  StatusOr<v1::JobStatus> st = cluster.WaitFor(*id, Ended, 150);
+  ASSERT_TRUE(st.ok()) << st.status();
+  ASSERT_EQ(st->state(), v1::JOB_SUCCEEDED) << st->message();
+  ASSERT_EQ(st->rejected_checkpoints_size(), 1);
+  EXPECT_EQ(st->rejected_checkpoints(0).checkpoint().global_step(), bad.global_step());
+  EXPECT_NE(st->rejected_checkpoints(0).reason().find("crc32"), std::string::npos)
+      << st->rejected_checkpoints(0).reason();
+  for (int w = 2; w < 4; ++w) EXPECT_EQ(cluster.worker("w" + std::to_string(w))->Wait(30), 0);
+  std::string out;
+  EXPECT_EQ(cluster.RunClient("job --coordinator " + cluster.address() + " --token-file " +
+                                  cluster.token_file() + " status " + *id,
+                              &out), 0);
+  EXPECT_NE(out.find("set aside       step " + std::to_string(bad.global_step())),
+            std::string::npos) << out;
+  const auto restore = CheckResult(cluster, job, 2);
+  // The first round that trained after the damage started from the commit before it.
+  auto after = restore.upper_bound(frozen->round());
+  ASSERT_NE(after, restore.end());
+  EXPECT_EQ(after->second, bad.global_step() - job.checkpoint_every);
 }
 
 }  // namespace
