@@ -37,7 +37,7 @@ spec:
             - --listen=0.0.0.0:50051
             - --state-dir=/var/lib/noctua/state
             - --token-file=/etc/noctua/token/token
-            - --verify-checkpoints=size
+            - --verify-checkpoints=crc32
             - --data-root=/shared/data
             - --checkpoint-root=/shared/checkpoints
           ports:
