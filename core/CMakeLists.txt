@@ -5,6 +5,7 @@ add_library(noctua_util
   util/json_fields.cc
   util/files.cc
   util/paths.cc
+  util/cancellation.cc
   util/logging.cc)
 target_include_directories(noctua_util PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(noctua_util PUBLIC fmt::fmt spdlog::spdlog PRIVATE nlohmann_json::nlohmann_json)

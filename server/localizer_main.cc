@@ -1,7 +1,8 @@
 // noctua-localizer: the LocalizePair service (docs/localization.md). Health reports
 // NOT_SERVING until a model is loaded (--method at startup, or ReloadModel later); SIGHUP
 // reloads the checkpoint (a broken one is refused and the old model keeps serving); SIGTERM
-// or SIGINT stops accepting calls and lets those in flight finish within --shutdown-grace.
+// or SIGINT stops accepting calls and lets those in flight finish within --shutdown-grace, after
+// which gRPC cancels them and their work stops at the pipeline's next check.
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -39,6 +40,7 @@ struct LocalizerFlags {
   std::string checkpoint;
   std::string model_dir;
   double max_checkpoint_mb = 4096;
+  double max_request_seconds = 60;
   std::string device = "cpu";
   int workers = 2;
   int queue_size = 32;
@@ -101,6 +103,12 @@ void AddLocalizerFlags(CLI::App* app, LocalizerFlags* f) {
                   "limit is four such images plus 1 MiB")
       ->capture_default_str()
       ->check(CLI::Range(0.001, 256.0));
+  app->add_option("--max-request-seconds", f->max_request_seconds,
+                  "The most wall time one request may compute, whatever deadline its client "
+                  "sets; past it the request ends DEADLINE_EXCEEDED and its worker is free "
+                  "(0: no bound)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 86400.0));
   app->add_option("--max-ransac-iterations", f->max_ransac_iterations,
                   "Largest ransac.iterations / max_iterations a request may ask for")
       ->capture_default_str()
@@ -241,6 +249,7 @@ int Main(int argc, char** argv) {
   }
   options.model_dir = flags.model_dir;
   options.max_checkpoint_bytes = static_cast<int64_t>(flags.max_checkpoint_mb * 1048576.0);
+  options.max_request_seconds = flags.max_request_seconds;
   options.ransac = config->ransac;
   StatusOr<CameraMounting> mounting = config->camera.Mounting();
   if (!mounting.ok()) return ReportFatal(kName, mounting.status());

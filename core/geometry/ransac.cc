@@ -8,6 +8,7 @@
 
 #include "core/geometry/stereo_refine.h"
 #include "core/geometry/svd_pose.h"
+#include "core/util/cancellation.h"
 
 namespace noctua {
 namespace {
@@ -219,6 +220,9 @@ StatusOr<RansacResult> RunRansac(const Eigen::Matrix3Xd& P, const Eigen::Matrix3
   int needed = opt.iterations;
   int it = 0;
   while (it < needed) {
+    // Each iteration scores every candidate: a server request asks every 64 whether it is
+    // still wanted (core/util/cancellation.h).
+    if (it % 64 == 0) NOCTUA_RETURN_IF_ERROR(CheckCancelled("ransac"));
     ++it;
     for (int k = 0; k < opt.sample_size; ++k) {  // partial Fisher-Yates: k-th pick
       const int j = k + static_cast<int>(UniformBelow(rng, static_cast<uint64_t>(m - k)));

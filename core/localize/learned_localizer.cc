@@ -18,6 +18,7 @@
 #include "core/models/tensor_checks.h"
 #include "core/train/model_bundle.h"
 #include "core/train/pair_inference.h"
+#include "core/util/cancellation.h"
 #include "core/util/files.h"
 
 namespace noctua {
@@ -92,9 +93,11 @@ class LearnedLocalizerImpl final : public Localizer {
     const char* field = role == FrameRole::kSource ? "source" : "target";
     NOCTUA_RETURN_IF_ERROR(ValidateStereoFrame(frame, size_multiple(), field));
     auto out = std::make_shared<LearnedFrame>(this, role, frame.left.width(), frame.left.height());
+    NOCTUA_RETURN_IF_ERROR(CheckCancelled("disparity"));
     auto t0 = std::chrono::steady_clock::now();
     NOCTUA_ASSIGN_OR_RETURN(out->disparity, FrameDisparity(frame));
     out->mutable_timings().disparity_ms = MsSince(t0);
+    NOCTUA_RETURN_IF_ERROR(CheckCancelled("networks"));
     out->calibration = frame.calibration;
     NOCTUA_RETURN_IF_ERROR(CatchTorchErrors("frame upload", [&]() -> Status {
       out->image = ImageTensor(frame.left).to(bundle_.device);

@@ -8,6 +8,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/features/classical_stereo.h"
+#include "core/util/cancellation.h"
 
 namespace noctua {
 namespace {
@@ -72,10 +73,12 @@ class SparseLocalizer final : public Localizer {
     auto out = std::make_shared<SparseFrame>(role, frame.left.width(), frame.left.height(), this);
     out->calibration = frame.calibration;
     auto t0 = std::chrono::steady_clock::now();
+    NOCTUA_RETURN_IF_ERROR(CheckCancelled("disparity"));
     NOCTUA_ASSIGN_OR_RETURN(cv::Mat disparity,
                             ComputeClassicalDisparity(AsMat(frame.left), AsMat(frame.right),
                                                       sgbm_));
     out->mutable_timings().disparity_ms = MsSince(t0);
+    NOCTUA_RETURN_IF_ERROR(CheckCancelled("features"));
     t0 = std::chrono::steady_clock::now();
     NOCTUA_ASSIGN_OR_RETURN(out->features, features_->Extract(AsMat(frame.left)));
     out->points.resize(out->features.size());
@@ -109,6 +112,7 @@ class SparseLocalizer final : public Localizer {
     result.model_version = version_;
     result.timings += s->timings();
     result.timings += t->timings();
+    NOCTUA_RETURN_IF_ERROR(CheckCancelled("matching"));
     auto t0 = std::chrono::steady_clock::now();
     NOCTUA_ASSIGN_OR_RETURN(std::vector<FeatureMatch> matches,
                             features_->Match(s->features, t->features));

@@ -16,6 +16,7 @@
 #include "core/models/pair_pipeline.h"
 #include "core/models/tensor_checks.h"
 #include "core/train/tensor_mat.h"
+#include "core/util/cancellation.h"
 
 namespace noctua {
 namespace {
@@ -104,6 +105,7 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
   };
   InferTimings unused;
   InferTimings& tm = timings ? *timings : unused;
+  NOCTUA_RETURN_IF_ERROR(CheckCancelled("networks"));
   PairForward f;
   {
     AutocastScope precision(NetworksInBf16(bundle, config));
@@ -128,6 +130,7 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
     }
   }
   lap(&tm.networks_ms);
+  NOCTUA_RETURN_IF_ERROR(CheckCancelled("matching"));
   if (!featnet) {
     auto r = InferSurf(f, in, config, ransac);
     lap(&tm.ransac_ms);
@@ -144,6 +147,7 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
                           MatchPair(f.source, f.target, in.source_disparity.to(dev),
                                     in.target_disparity.to(dev), camera, matcher));
   lap(&tm.matching_ms);
+  NOCTUA_RETURN_IF_ERROR(CheckCancelled("ransac"));
   NOCTUA_ASSIGN_OR_RETURN(std::vector<RansacResult> rs, RansacPoses(m, camera.calibration(), ransac));
   lap(&tm.ransac_ms);
   const at::Tensor sk = m.source_keypoints.detach().to(at::kCPU, at::kDouble).contiguous();

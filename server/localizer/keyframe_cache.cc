@@ -3,10 +3,12 @@
 #include <algorithm>
 #include <cstring>
 #include <exception>
+#include <optional>
 
 #include <fmt/format.h>
 
 #include "core/data/sha256.h"
+#include "core/util/cancellation.h"
 
 namespace noctua {
 namespace {
@@ -137,7 +139,13 @@ StatusOr<KeyframeCache::Lease> KeyframeCache::AcquireInternal(const std::string&
     return lease;
   }
   ++misses_;
-  PreparedOr prepared = PrepareSource(*model.localizer, *frame);
+  PreparedOr prepared = [&] {
+    // Others may wait for the state this computes, and it is kept: it is not abandoned with
+    // the one request that happened to start it (core/util/cancellation.h).
+    std::optional<CancellationScope> shared_work;
+    if (mode == kCompute) shared_work.emplace(nullptr);
+    return PrepareSource(*model.localizer, *frame);
+  }();
   lease.computed = true;
   if (mode == kPrivate) {
     if (!prepared.ok()) return prepared.status();

@@ -42,6 +42,7 @@ constexpr const char* kStages = "noctua_localizer_stage_duration_seconds";
 constexpr const char* kOutcomes = "noctua_localizer_outcomes_total";
 constexpr const char* kRejected = "noctua_localizer_rejected_total";
 constexpr const char* kComputed = "noctua_localizer_computed_total";
+constexpr const char* kAbandoned = "noctua_localizer_abandoned_total";
 constexpr const char* kLoads = "noctua_localizer_model_loads_total";
 constexpr const char* kModelInfo = "noctua_localizer_model_info";
 
@@ -88,6 +89,10 @@ void LocalizationService::DeclareMetrics() {
                    "Requests answered without computing them: queue_full (RESOURCE_EXHAUSTED), "
                    "expired (deadline passed while queued), cancelled.");
   m.DeclareCounter(kComputed, "LocalizePair requests (batch items included) that ran the pipeline.");
+  m.DeclareCounter(kAbandoned,
+                   "Requests stopped midway through the pipeline, by reason: deadline (the "
+                   "client's or --max-request-seconds) or cancelled (by the client, or at "
+                   "shutdown after the grace).");
   m.DeclareCounter(kLoads, "Model loads (startup, SIGHUP, ReloadModel) by result: ok or refused.");
   m.DeclareGauge(kModelInfo, "The model now serving (value 1; labels say which).");
   m.DeclareGaugeCallback("noctua_localizer_queue_depth", "Requests waiting for a worker.",
@@ -130,6 +135,33 @@ Status LocalizationService::CheckStillWanted(const grpc::CallbackServerContext& 
     return CancelledError("the client cancelled the request before it was computed");
   }
   return Status::Ok();
+}
+
+Cancellation LocalizationService::RequestCancellation(const grpc::CallbackServerContext& context,
+                                                      Clock::time_point start) const {
+  // The client's deadline is on the system clock (infinite when it set none); the pipeline
+  // compares against the monotonic clock.
+  const auto client_left = context.deadline() - std::chrono::system_clock::now();
+  Clock::time_point deadline = Clock::time_point::max();
+  if (client_left < std::chrono::hours(24 * 365)) {
+    deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(client_left);
+  }
+  if (options_.max_request_seconds > 0) {
+    deadline = std::min(deadline, start + std::chrono::duration_cast<Clock::duration>(
+                                              std::chrono::duration<double>(
+                                                  options_.max_request_seconds)));
+  }
+  return Cancellation(deadline, [&context] { return context.IsCancelled(); },
+                      "the client cancelled the request (or the server is shutting down)");
+}
+
+void LocalizationService::CountIfAbandoned(const Status& status) {
+  if (status.message().find(": abandoned, ") == std::string::npos) return;
+  if (status.code() == StatusCode::kDeadlineExceeded) {
+    metrics_->Increment(kAbandoned, {{"reason", "deadline"}});
+  } else if (status.code() == StatusCode::kCancelled) {
+    metrics_->Increment(kAbandoned, {{"reason", "cancelled"}});
+  }
 }
 
 void LocalizationService::ObserveStages(const v1::StageTimings& t) {
@@ -182,7 +214,7 @@ Status LocalizationService::Localize(const grpc::CallbackServerContext& context,
     source = lease->prepared;
     source_cached = !lease->computed;
   }
-  if (context.IsCancelled()) return CancelledError("cancelled while the source was prepared");
+  NOCTUA_RETURN_IF_ERROR(CheckCancelled("target"));
   NOCTUA_ASSIGN_OR_RETURN(std::shared_ptr<const PreparedFrame> target, Guarded("target", [&] {
                             return localizer.Prepare(decoded.target, FrameRole::kTarget);
                           }));
@@ -215,7 +247,11 @@ grpc::ServerUnaryReactor* LocalizationService::LocalizePair(grpc::CallbackServer
   }
   const bool queued = queue_.TrySubmit([this, context, request, response, reactor, start] {
     const double queue_ms = MsBetween(start, Clock::now());
-    Finish(reactor, "LocalizePair", start, Localize(*context, *request, queue_ms, response));
+    const Cancellation cancellation = RequestCancellation(*context, start);
+    CancellationScope scope(&cancellation);
+    const Status s = Localize(*context, *request, queue_ms, response);
+    CountIfAbandoned(s);
+    Finish(reactor, "LocalizePair", start, s);
   });
   if (!queued) {
     metrics_->Increment(kRejected, {{"reason", "queue_full"}});
@@ -253,7 +289,10 @@ grpc::ServerUnaryReactor* LocalizationService::LocalizeBatch(
   for (int i = 0; i < n; ++i) {
     jobs.push_back([this, context, request, reactor, start, remaining, i, result = results[i]] {
       const double queue_ms = MsBetween(start, Clock::now());
+      const Cancellation cancellation = RequestCancellation(*context, start);
+      CancellationScope scope(&cancellation);
       const Status s = Localize(*context, request->requests(i), queue_ms, result->mutable_response());
+      CountIfAbandoned(s);
       if (!s.ok()) {
         result->clear_response();
         result->set_code(static_cast<int>(s.code()));
@@ -303,8 +342,11 @@ grpc::ServerUnaryReactor* LocalizationService::RegisterKeyframe(
     return reactor;
   }
   const bool queued = queue_.TrySubmit([this, context, request, response, reactor, start] {
+    const Cancellation cancellation = RequestCancellation(*context, start);
+    CancellationScope scope(&cancellation);
     Status s = CheckStillWanted(*context);
     if (s.ok()) s = Register(*request, response);
+    CountIfAbandoned(s);
     Finish(reactor, "RegisterKeyframe", start, s);
   });
   if (!queued) {

@@ -26,6 +26,7 @@
 
 #include "core/geometry/frames.h"
 #include "core/geometry/ransac.h"
+#include "core/util/cancellation.h"
 #include "noctua/v1/localization.grpc.pb.h"
 #include "proto/convert/localization_convert.h"
 #include "server/localizer/auth.h"
@@ -49,6 +50,10 @@ struct LocalizationServiceOptions {
   // max_checkpoint_bytes); empty: it may switch methods but names no file.
   std::string model_dir;
   int64_t max_checkpoint_bytes = int64_t{4} << 30;
+  // The most wall time one request may compute, whatever deadline its client sets (its own
+  // deadline stops it sooner): the pipeline checks between stages and inside its loops
+  // (core/util/cancellation.h) and the request ends DEADLINE_EXCEEDED. 0: no bound.
+  double max_request_seconds = 60;
   // Called after every successful model load (from the loading thread), e.g. to set health.
   std::function<void(const LoadedModel&)> on_load;
 };
@@ -98,6 +103,13 @@ class LocalizationService final : public v1::Localization::CallbackService {
               const Status& status);
   // Not OK when the request should not be computed any more (deadline passed, cancelled).
   Status CheckStillWanted(const grpc::CallbackServerContext& context) const;
+  // What stops a request's computation midway: its client's deadline or max_request_seconds
+  // after `start`, whichever is sooner, and the client cancelling (also what gRPC does to
+  // the calls in flight once the shutdown grace has passed).
+  Cancellation RequestCancellation(const grpc::CallbackServerContext& context,
+                                   Clock::time_point start) const;
+  // Counts a status of a computation that a Cancellation stopped.
+  void CountIfAbandoned(const Status& status);
   // The pipeline for one request on one model snapshot.
   Status Localize(const grpc::CallbackServerContext& context,
                   const v1::LocalizePairRequest& request, double queue_ms,

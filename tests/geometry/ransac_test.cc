@@ -6,6 +6,7 @@
 
 #include "core/geometry/stereo_camera.h"
 #include "core/geometry/svd_pose.h"
+#include "core/util/cancellation.h"
 #include "tests/geometry/test_util.h"
 
 namespace noctua {
@@ -312,6 +313,32 @@ TEST(RansacReprojectionTest, SeparatesWrongMatchesAtEveryDepthWhereMetresCannot)
   EXPECT_LT(worst_px, 0.1);
   std::printf("worst translation error: reprojection %.3f m, euclidean 4 m %.3f m\n", worst_px,
               worst_m4);
+}
+
+// RANSAC asks whether its caller still wants the answer every 64 hypotheses and stops at
+// the first "no": a million-iteration run whose caller gives up at the third question makes
+// exactly three checks (running to the end would make 15625) and returns the caller's status.
+TEST(RansacTest, StopsAtTheFirstCheckAfterItsCallerGaveUp) {
+  const Problem p = MakeProblem(7, 200, 0.5, 0.05);
+  RansacOptions opt = Euclidean();
+  opt.iterations = opt.max_iterations = 1000000;
+  opt.adaptive = false;
+  opt.early_exit_ratio = 1.0;  // never reached: only cancellation ends the loop early
+  int checks = 0;
+  const Cancellation after_three(Cancellation::Clock::time_point::max(),
+                                 [&checks] { return ++checks >= 3; }, "the caller gave up");
+  CancellationScope scope(&after_three);
+  const StatusOr<RansacResult> r = RunRansac(p.P, p.Q, p.w, opt);
+  EXPECT_EQ(r.status().code(), StatusCode::kCancelled);
+  EXPECT_EQ(r.status().message(), "ransac: abandoned, the caller gave up");
+  EXPECT_EQ(checks, 3);
+  // The same problem without a scope runs and localizes (a short run, for the time).
+  CancellationScope none(nullptr);
+  opt.iterations = opt.max_iterations = 200;
+  const StatusOr<RansacResult> full = RunRansac(p.P, p.Q, p.w, opt);
+  ASSERT_TRUE(full.ok()) << full.status();
+  EXPECT_EQ(full->outcome, RansacOutcome::kSuccess);
+  EXPECT_EQ(full->iterations, 200);
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <thread>
 #include <vector>
 
@@ -509,6 +510,64 @@ TEST(LocalizationServiceTest, ARequestWhoseDeadlinePassedInTheQueueIsNotComputed
   v1::LocalizePairResponse after;
   EXPECT_TRUE(h.LocalizePair(good, &after).ok());
   EXPECT_EQ(h.gate().arrivals(), 2);
+}
+
+// A request that would compute for minutes (ten million RANSAC hypotheses on a real pair)
+// stops at the pipeline's next check once its time is up, and its worker serves the next
+// request: past --max-request-seconds (the server's own DEADLINE_EXCEEDED names the stage),
+// past the client's deadline, and when the client cancels.
+TEST(LocalizationServiceTest, ARequestPastItsTimeStopsMidwayAndFreesItsWorker) {
+  LocalizationServiceOptions options = ServiceHarness::DefaultOptions();
+  options.workers = 1;
+  options.max_request_seconds = 1.0;
+  options.limits.max_ransac_iterations = 10000000;
+  ServiceHarness h(options);
+  const v1::LocalizePairRequest good = PngRequest(MakeTestPair());
+  v1::LocalizePairRequest endless = good;
+  endless.mutable_ransac()->mutable_iterations()->set_value(10000000);
+  endless.mutable_ransac()->mutable_adaptive()->set_value(false);
+  endless.mutable_ransac()->mutable_early_exit_ratio()->set_value(1.0);
+  auto abandoned = [&h](const char* reason) {
+    return h.metrics().Value("noctua_localizer_abandoned_total", {{"reason", reason}});
+  };
+  auto wait_for = [](const std::function<bool()>& done) {
+    for (int i = 0; i < 3000 && !done(); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return done();
+  };
+
+  v1::LocalizePairResponse response;
+  grpc::Status s = h.LocalizePair(endless, &response, /*timeout_s=*/600);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  EXPECT_EQ(s.error_message(), "ransac: abandoned, the deadline passed") << s.error_message();
+  EXPECT_EQ(abandoned("deadline"), 1);
+  v1::LocalizePairResponse next;
+  s = h.LocalizePair(good, &next);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(next.outcome(), v1::OUTCOME_LOCALIZED);
+
+  // The client's deadline, shorter than the server's bound: gRPC answers the client; the
+  // worker notices at its next check.
+  s = h.LocalizePair(endless, &response, /*timeout_s=*/0.4);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  EXPECT_TRUE(wait_for([&] { return abandoned("deadline") + abandoned("cancelled") >= 2; }));
+
+  // The client cancels.
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(600));
+  std::thread canceller([&ctx] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    ctx.TryCancel();
+  });
+  s = h.stub().LocalizePair(&ctx, endless, &response);
+  canceller.join();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::CANCELLED);
+  EXPECT_TRUE(wait_for([&] { return abandoned("deadline") + abandoned("cancelled") >= 3; }));
+  s = h.LocalizePair(good, &next);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(next.outcome(), v1::OUTCOME_LOCALIZED);
+  EXPECT_EQ(h.metrics().Value("noctua_localizer_computed_total"), 5);
 }
 
 TEST(LocalizationServiceTest, HotReloadKeepsRunningRequestsAndRefusesBrokenCheckpoints) {

@@ -259,6 +259,41 @@ TEST(LocalizerBinaryTest, ServesAfterLoadingCountsRequestsAndStopsOnSigterm) {
   EXPECT_NE(server.log().find("received SIGTERM"), std::string::npos);
 }
 
+// SIGTERM while the only worker computes a request that would run for minutes (ten million
+// RANSAC hypotheses, no --max-request-seconds): gRPC cancels the call once the 1 s grace has
+// passed, the pipeline stops at its next check, and the server exits 0 within seconds.
+TEST(LocalizerBinaryTest, SigtermDuringALongRequestHonoursTheShutdownGrace) {
+  LocalizerProcess server({"--method", "sift", "--workers", "1", "--shutdown-grace", "1",
+                           "--max-request-seconds", "0", "--max-ransac-iterations", "10000000",
+                           "--log-level", "info"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  ASSERT_TRUE(WaitServing(server.address())) << server.log();
+  auto stub = v1::Localization::NewStub(Plain(server.address()));
+  v1::LocalizePairRequest endless = testing::PngRequest(testing::MakeTestPair());
+  endless.mutable_ransac()->mutable_iterations()->set_value(10000000);
+  endless.mutable_ransac()->mutable_adaptive()->set_value(false);
+  endless.mutable_ransac()->mutable_early_exit_ratio()->set_value(1.0);
+  grpc::Status status;
+  std::thread client([&] {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(600));
+    v1::LocalizePairResponse response;
+    status = stub->LocalizePair(&ctx, endless, &response);
+  });
+  // In RANSAC by now: decoding, disparity and features of a test pair take milliseconds.
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(server.Terminate(20), 0) << server.log();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  client.join();
+  EXPECT_FALSE(status.ok());
+  // The grace plus the stop at the next check; without cooperative cancellation the
+  // process would wait for the whole computation (minutes) and Terminate would time out.
+  EXPECT_LT(seconds, 10) << server.log();
+  EXPECT_NE(server.log().find("received SIGTERM"), std::string::npos);
+}
+
 TEST(LocalizerBinaryTest, WithoutAMethodItIsNotServing) {
   LocalizerProcess server({"--log-level", "warn"});
   ASSERT_GT(server.port(), 0) << server.log();
