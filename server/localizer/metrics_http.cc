@@ -7,6 +7,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 
@@ -84,39 +85,88 @@ void MetricsHttpServer::Stop() {
 }
 
 void MetricsHttpServer::Serve() {
+  std::vector<Connection> open;
+  std::vector<pollfd> fds;
   for (;;) {
-    pollfd fds[2] = {{listen_fd_, POLLIN, 0}, {wake_pipe_[0], POLLIN, 0}};
-    if (::poll(fds, 2, -1) < 0) {
+    // A full house accepts nothing more: new clients wait in the backlog until a connection
+    // is answered or its 2 s are up.
+    const short accepting = open.size() < kMaxConnections ? POLLIN : 0;
+    fds.assign({{listen_fd_, accepting, 0}, {wake_pipe_[0], POLLIN, 0}});
+    const auto now = std::chrono::steady_clock::now();
+    int timeout_ms = -1;
+    for (const Connection& c : open) {
+      fds.push_back({c.fd, POLLIN, 0});
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(c.deadline - now);
+      const int ms = static_cast<int>(std::max<int64_t>(0, left.count()) + 1);
+      timeout_ms = timeout_ms < 0 ? ms : std::min(timeout_ms, ms);
+    }
+    if (::poll(fds.data(), fds.size(), timeout_ms) < 0) {
       if (errno == EINTR) continue;
       spdlog::error("metrics: poll: {}", std::strerror(errno));
-      return;
+      break;
     }
-    if (fds[1].revents != 0) return;
-    if ((fds[0].revents & POLLIN) == 0) continue;
-    const int fd = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC);
-    if (fd < 0) continue;
-    HandleConnection(fd);
-    ::close(fd);
+    if (fds[1].revents != 0) break;
+    // Connections first (their poll entries follow the two fixed ones, in order), then new ones.
+    std::vector<Connection> still_open;
+    for (size_t i = 0; i < open.size(); ++i) {
+      Connection& c = open[i];
+      const bool ready = fds[i + 2].revents != 0;
+      const bool expired = std::chrono::steady_clock::now() >= c.deadline;
+      if ((ready && Advance(&c)) || (!ready && expired)) {
+        ::close(c.fd);
+      } else {
+        still_open.push_back(std::move(c));
+      }
+    }
+    open.swap(still_open);
+    if ((fds[0].revents & POLLIN) != 0) Accept(&open);
   }
+  for (const Connection& c : open) ::close(c.fd);
 }
 
-void MetricsHttpServer::HandleConnection(int fd) {
-  timeval timeout{2, 0};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof(timeout));
-  ::setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &timeout, sizeof(timeout));
-  // Read until the end of the request head (or its first line is all we need and the client
-  // sent no more), within the size limit.
-  std::string request;
+void MetricsHttpServer::Accept(std::vector<Connection>* open) {
+  const int fd = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK);
+  if (fd < 0) return;
+  open->push_back({fd, {}, std::chrono::steady_clock::now() + std::chrono::seconds(2)});
+}
+
+bool MetricsHttpServer::Advance(Connection* c) {
   char buf[1024];
-  while (request.size() < kMaxRequestBytes && request.find("\r\n\r\n") == std::string::npos &&
-         request.find("\n\n") == std::string::npos) {
-    const ssize_t n = ::recv(fd, buf, sizeof(buf), 0);
-    if (n <= 0) break;
-    request.append(buf, static_cast<size_t>(n));
+  for (;;) {
+    const ssize_t n = ::recv(c->fd, buf, sizeof(buf), 0);
+    if (n > 0) {
+      c->request.append(buf, static_cast<size_t>(n));
+      if (c->request.size() >= kMaxRequestBytes) break;
+      continue;
+    }
+    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) {
+      // The head is complete, or only its first line matters and the client stopped there.
+      const bool head = c->request.find("\r\n\r\n") != std::string::npos ||
+                        c->request.find("\n\n") != std::string::npos;
+      if (!head) return false;  // wait for more
+      break;
+    }
+    if (n < 0 && errno == EINTR) continue;
+    break;  // end of stream or an error: answer what arrived (a 400 if nothing usable)
   }
+  Answer(*c);
+  return true;
+}
+
+void MetricsHttpServer::Answer(const Connection& c) {
+  // The answer goes out blocking, within what is left of the connection's 2 s: a metrics page
+  // fits the socket buffer, so only a client that stops reading waits here.
+  const int flags = ::fcntl(c.fd, F_GETFL, 0);
+  ::fcntl(c.fd, F_SETFL, flags & ~O_NONBLOCK);
+  const auto left = std::chrono::duration_cast<std::chrono::microseconds>(
+      c.deadline - std::chrono::steady_clock::now());
+  const int64_t us = std::max<int64_t>(1000, left.count());
+  timeval timeout{static_cast<time_t>(us / 1000000), static_cast<suseconds_t>(us % 1000000)};
+  ::setsockopt(c.fd, SOL_SOCKET, SO_SNDTIMEO, &timeout, sizeof(timeout));
+  const std::string& request = c.request;
   const size_t eol = request.find_first_of("\r\n");
   if (eol == std::string::npos) {
-    SendAll(fd, Response("400 Bad Request", "text/plain", "bad request\n"));
+    SendAll(c.fd, Response("400 Bad Request", "text/plain", "bad request\n"));
     return;
   }
   const std::string line = request.substr(0, eol);
@@ -126,17 +176,17 @@ void MetricsHttpServer::HandleConnection(int fd) {
   const std::string path =
       sp1 == std::string::npos ? "" : line.substr(sp1 + 1, sp2 == std::string::npos ? std::string::npos : sp2 - sp1 - 1);
   if (method != "GET" && method != "HEAD") {
-    SendAll(fd, Response("405 Method Not Allowed", "text/plain", "only GET\n"));
+    SendAll(c.fd, Response("405 Method Not Allowed", "text/plain", "only GET\n"));
     return;
   }
   if (path != "/metrics" && path.rfind("/metrics?", 0) != 0) {
-    SendAll(fd, Response("404 Not Found", "text/plain", "try /metrics\n"));
+    SendAll(c.fd, Response("404 Not Found", "text/plain", "try /metrics\n"));
     return;
   }
   std::string body = render_();
   std::string response = Response("200 OK", "text/plain; version=0.0.4; charset=utf-8", body);
   if (method == "HEAD") response.resize(response.size() - body.size());
-  SendAll(fd, response);
+  SendAll(c.fd, response);
 }
 
 }  // namespace noctua

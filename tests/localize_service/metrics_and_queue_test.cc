@@ -7,9 +7,12 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
+#include <chrono>
 #include <condition_variable>
 #include <mutex>
 #include <thread>
+#include <vector>
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -111,15 +114,46 @@ TEST(MetricsHttpTest, ServesTheTextOnGetMetrics) {
   EXPECT_NE(body.find("hits_total 42\n"), std::string::npos);
   EXPECT_EQ(HttpGet(server.port(), "GET /other HTTP/1.0\r\n\r\n").rfind("HTTP/1.0 404", 0), 0u);
   EXPECT_EQ(HttpGet(server.port(), "POST /metrics HTTP/1.0\r\n\r\n").rfind("HTTP/1.0 405", 0), 0u);
-  // A client that connects and sends nothing is dropped after the timeout; the next is served.
-  const int idle = ::socket(AF_INET, SOCK_STREAM, 0);
+  // Silent and slow clients delay nobody: while ten connections sit open sending nothing and
+  // one has sent half a request line, a scrape is answered, and those connections are still
+  // open (not served one after another); each is closed once its 2 s have passed.
   sockaddr_in addr{};
   addr.sin_family = AF_INET;
   addr.sin_port = htons(static_cast<uint16_t>(server.port()));
   ::inet_pton(AF_INET, "127.0.0.1", &addr.sin_addr);
-  ASSERT_EQ(::connect(idle, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
+  auto connect_one = [&addr] {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    EXPECT_EQ(::connect(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof(addr)), 0);
+    return fd;
+  };
+  // 1: still open, nothing received; 0: closed by the server; -1: it sent something.
+  auto state = [](int fd) {
+    char c;
+    const ssize_t n = ::recv(fd, &c, 1, MSG_DONTWAIT);
+    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) return 1;
+    return n == 0 ? 0 : -1;
+  };
+  std::vector<int> idle;
+  for (int i = 0; i < 10; ++i) idle.push_back(connect_one());
+  const int slow = connect_one();
+  ASSERT_EQ(::send(slow, "GET /met", 8, 0), 8);
   EXPECT_EQ(HttpGet(server.port(), "GET /metrics HTTP/1.0\r\n\r\n").rfind("HTTP/1.0 200", 0), 0u);
-  ::close(idle);
+  // Served one after another, each of them would have been timed out and closed by now.
+  for (int fd : idle) EXPECT_EQ(state(fd), 1);
+  EXPECT_EQ(state(slow), 1);
+  std::this_thread::sleep_for(std::chrono::milliseconds(2500));
+  for (int fd : idle) EXPECT_EQ(state(fd), 0);
+  EXPECT_EQ(state(slow), 0);  // its request never completed: dropped without an answer
+  for (int fd : idle) ::close(fd);
+  ::close(slow);
+  // 64 silent connections fill the house: a scrape waits in the backlog until their 2 s
+  // are up, then is answered; the server holds no more than 64 at a time.
+  std::vector<int> crowd;
+  for (int i = 0; i < 64; ++i) crowd.push_back(connect_one());
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // accepted by now
+  EXPECT_EQ(HttpGet(server.port(), "GET /metrics HTTP/1.0\r\n\r\n").rfind("HTTP/1.0 200", 0), 0u);
+  for (int fd : crowd) EXPECT_EQ(state(fd), 0);  // they had to go first
+  for (int fd : crowd) ::close(fd);
   server.Stop();
   EXPECT_EQ(HttpGet(server.port(), "GET /metrics HTTP/1.0\r\n\r\n"), "");
   MetricsHttpServer bad([] { return std::string(); });
