@@ -10,10 +10,13 @@
 #include "core/data/manifest.h"
 #include "core/data/utias_layout.h"
 #include "core/localize/localizer.h"
+#include "tests/support/stereo_frames.h"
 #include "tests/support/tiny_dataset.h"
 
 namespace noctua {
 namespace {
+
+using testing::StereoFrameAt;
 
 constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
@@ -32,14 +35,6 @@ testing::TinyDatasetOptions World(double hour) {
   return o;
 }
 
-StereoFrame FrameAt(const UtiasDataset& d, const VertexId& v) {
-  StereoFrame fr;
-  fr.left = *ReadImageFile(d.layout.ImagePath(v, StereoSide::kLeft), 3);
-  fr.right = *ReadImageFile(d.layout.ImagePath(v, StereoSide::kRight), 3);
-  fr.calibration = d.calibration.stereo;
-  return fr;
-}
-
 struct Tally {
   int pairs = 0, localized = 0, within = 0;  // within 0.25 m and 2 degrees of the truth
 };
@@ -55,7 +50,7 @@ Tally Evaluate(const std::string& method, const testing::TinyDataset& tiny) {
   if (!loc.ok()) return t;
   for (const Sample& s : manifest.test) {
     StatusOr<LocalizationResult> r = (*loc)->Localize(
-        FrameAt(dataset, s.source), FrameAt(dataset, s.target), tiny.config.ransac);
+        StereoFrameAt(dataset, s.source), StereoFrameAt(dataset, s.target), tiny.config.ransac);
     EXPECT_TRUE(r.ok()) << r.status();
     ++t.pairs;
     if (!r.ok() || !r->localized()) continue;
@@ -103,8 +98,8 @@ TEST(XFeatLocalizerTest, NamesItsWeightsAndRefusesOthersFrames) {
   UtiasDataset dataset = *ReadUtiasDataset(tiny.root);
   Manifest manifest = *ReadManifest(tiny.manifest);
   const Sample& s = manifest.test.at(0);
-  auto src = (*a)->Prepare(FrameAt(dataset, s.source), FrameRole::kSource);
-  auto tgt = (*b)->Prepare(FrameAt(dataset, s.target), FrameRole::kTarget);
+  auto src = (*a)->Prepare(StereoFrameAt(dataset, s.source), FrameRole::kSource);
+  auto tgt = (*b)->Prepare(StereoFrameAt(dataset, s.target), FrameRole::kTarget);
   ASSERT_TRUE(src.ok() && tgt.ok());
   EXPECT_EQ((*a)->Match(**src, **tgt, tiny.config.ransac).status().code(),
             StatusCode::kInvalidArgument);

@@ -28,12 +28,14 @@
 #include "core/train/pair_inference.h"
 #include "core/train/training_step.h"
 #include "core/util/json_fields.h"
+#include "tests/support/stereo_frames.h"
 #include "tests/support/tiny_dataset.h"
 
 namespace noctua {
 namespace {
 
 using testing::GetTinyDataset;
+using testing::StereoFrameAt;
 using testing::TinyDatasetOptions;
 
 TinyDatasetOptions DayWorld() {
@@ -88,14 +90,6 @@ Quality Measure(ModelBundle& bundle, const PairBatch& b, const NoctuaConfig& con
     q.inliers += (*r)[i].inliers;
   }
   return q;
-}
-
-StereoFrame FrameAt(const UtiasDataset& d, const VertexId& v) {
-  StereoFrame fr;
-  fr.left = *ReadImageFile(d.layout.ImagePath(v, StereoSide::kLeft), 3);
-  fr.right = *ReadImageFile(d.layout.ImagePath(v, StereoSide::kRight), 3);
-  fr.calibration = d.calibration.stereo;
-  return fr;
 }
 
 TEST(LearningTest, FeatNetTrainingSharpensTheMatchesTheServedLocalizerMakes) {
@@ -165,8 +159,8 @@ TEST(LearningTest, FeatNetTrainingSharpensTheMatchesTheServedLocalizerMakes) {
   ASSERT_TRUE(direct.ok()) << direct.status();
   for (size_t i = 0; i < pairs.size(); ++i) {
     const Sample& s = seen->samples[i];
-    auto src = (*served)->Prepare(FrameAt(dataset, s.source), FrameRole::kSource);
-    auto tgt = (*served)->Prepare(FrameAt(dataset, s.target), FrameRole::kTarget);
+    auto src = (*served)->Prepare(StereoFrameAt(dataset, s.source), FrameRole::kSource);
+    auto tgt = (*served)->Prepare(StereoFrameAt(dataset, s.target), FrameRole::kTarget);
     ASSERT_TRUE(src.ok() && tgt.ok()) << src.status() << tgt.status();
     StatusOr<LocalizationResult> r = (*served)->Match(**src, **tgt, config.ransac);
     ASSERT_TRUE(r.ok()) << r.status();

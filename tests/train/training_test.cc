@@ -31,12 +31,14 @@
 #include "core/train/training_step.h"
 #include "core/data/image_codec.h"
 #include "core/util/files.h"
+#include "tests/support/stereo_frames.h"
 #include "tests/support/tiny_dataset.h"
 
 namespace noctua {
 namespace {
 
 using testing::GetTinyDataset;
+using testing::StereoFrameAt;
 
 struct Fixture {
   NoctuaConfig config;
@@ -508,15 +510,6 @@ std::string WriteUntrainedJoint(const Fixture& f, const std::string& name) {
   return path;
 }
 
-// The fixture's stereo frame at vertex v, as the service would decode it.
-StereoFrame FrameAt(const Fixture& f, const VertexId& v) {
-  StereoFrame fr;
-  fr.left = *ReadImageFile(f.dataset.layout.ImagePath(v, StereoSide::kLeft), 3);
-  fr.right = *ReadImageFile(f.dataset.layout.ImagePath(v, StereoSide::kRight), 3);
-  fr.calibration = f.dataset.calibration.stereo;
-  return fr;
-}
-
 TEST(TrainingModesTest, LearnedLocalizerCachesKeyframeFeaturesAndMatchesOnBlockMatching) {
   Fixture f = Load();
   const std::string path = WriteUntrainedJoint(f, "noctua_learned_localizer");
@@ -536,8 +529,8 @@ TEST(TrainingModesTest, LearnedLocalizerCachesKeyframeFeaturesAndMatchesOnBlockM
   ASSERT_TRUE(bm.ok()) << bm.status();
   int bm_candidates = 0;
   for (size_t k = 0; k < 3 && k < f.manifest.test.size(); ++k) {
-    const StereoFrame s = FrameAt(f, f.manifest.test[k].source);
-    const StereoFrame t = FrameAt(f, f.manifest.test[k].target);
+    const StereoFrame s = StereoFrameAt(f.dataset, f.manifest.test[k].source);
+    const StereoFrame t = StereoFrameAt(f.dataset, f.manifest.test[k].target);
     auto ps_cached = (*cached)->Prepare(s, FrameRole::kSource);
     auto ps_plain = (*uncached)->Prepare(s, FrameRole::kSource);
     ASSERT_TRUE(ps_cached.ok() && ps_plain.ok());
@@ -589,8 +582,8 @@ TEST(TrainingModesTest, LearnedMatchBatchAnswersEachPairAsMatchAlone) {
     std::vector<std::shared_ptr<const PreparedFrame>> sources, targets;
     std::vector<LocalizationResult> alone;
     for (size_t k = 0; k < 3; ++k) {
-      auto ps = (*localizer)->Prepare(FrameAt(f, f.manifest.test[k].source), FrameRole::kSource);
-      auto pt = (*localizer)->Prepare(FrameAt(f, f.manifest.test[k].target), FrameRole::kTarget);
+      auto ps = (*localizer)->Prepare(StereoFrameAt(f.dataset, f.manifest.test[k].source), FrameRole::kSource);
+      auto pt = (*localizer)->Prepare(StereoFrameAt(f.dataset, f.manifest.test[k].target), FrameRole::kTarget);
       ASSERT_TRUE(ps.ok() && pt.ok());
       sources.push_back(*ps);
       targets.push_back(*pt);
