@@ -9,7 +9,7 @@
 //
 //   learning_curve --data DIR --manifest FILE --method featnet [--train-pairs 8]
 //                  [--val-pairs 0] [--steps 100] [--eval-every 20] [--json curve.jsonl]
-//                  [--device cpu|cuda:N]
+//                  [--device cpu|cuda:N] [--eval-match-weights zncc uniform] [--diagnose]
 //                  [--config cfg.json] [--set train.learning_rate=1e-4 ...]
 //
 // The training pairs are the first --train-pairs of the manifest's train split; the
@@ -178,10 +178,57 @@ nlohmann::json Diagnose(ModelBundle& bundle, const PairBatch& b, const NoctuaCon
   return j;
 }
 
+// The gradient each loss term alone (times its weight) sends into each part of the networks,
+// on one batch: how the terms share what they have in common. Every other weight is 0 and the
+// TransNet warm-up is off, so each term's backward is exactly its share of a real step's
+// (before clipping). Leaves the gradients zeroed.
+StatusOr<nlohmann::json> GradientBalance(ModelBundle& bundle, const PairBatch& b,
+                                         const NoctuaConfig& config) {
+  struct Term {
+    const char* name;
+    double LossWeights::*weight;
+  };
+  const Term terms[] = {{"keypoint", &LossWeights::keypoint}, {"pose", &LossWeights::pose},
+                        {"match", &LossWeights::match},       {"style", &LossWeights::style},
+                        {"content", &LossWeights::content}};
+  nlohmann::json out;
+  for (const Term& term : terms) {
+    if (config.train.weights.*term.weight == 0) continue;
+    NoctuaConfig c = config;
+    c.train.transnet_warmup_steps = 0;
+    for (const Term& other : terms) c.train.weights.*other.weight = 0;
+    c.train.weights.*term.weight = config.train.weights.*term.weight;
+    NOCTUA_ASSIGN_OR_RETURN(std::unique_ptr<StageTrainer> t, StageTrainer::Create(&bundle, 0, c));
+    t->ZeroGrad();
+    NOCTUA_ASSIGN_OR_RETURN(StepLosses l, t->ForwardBackward(b, /*pose_enabled=*/true));
+    nlohmann::json j = {{"loss", l.terms.count(term.name) ? l.terms.at(term.name) : 0.0},
+                        {"weight", config.train.weights.*term.weight}};
+    auto add = [&](const torch::nn::Module* m, const std::string& group,
+                   const std::string& prefix) {
+      if (m == nullptr) return;
+      double sum = 0;
+      for (const auto& p : m->named_parameters()) {
+        if (p.key().rfind(prefix, 0) != 0 || !p.value().grad().defined()) continue;
+        sum += p.value().grad().pow(2).sum().item<double>();
+      }
+      j["grad_norm"][group] = std::sqrt(sum);
+    };
+    const torch::nn::Module* featnet = bundle.featnet.is_empty() ? nullptr : bundle.featnet.get();
+    add(featnet, "featnet.encoder", "encoder.");
+    add(featnet, "featnet.detector", "detector.");
+    add(featnet, "featnet.score", "score.");
+    add(bundle.transnet.is_empty() ? nullptr : bundle.transnet.get(), "transnet", "");
+    out[term.name] = j;
+    t->ZeroGrad();
+  }
+  return out;
+}
+
 struct Flags {
   std::string data, manifest, method = "featnet", json, init, save, device = "cpu";
   int train_pairs = 8, val_pairs = 0, eval_every = 20, threads = 0, keypoint_only_steps = 0;
   bool diagnose = false;
+  std::vector<std::string> eval_match_weights;
   int64_t steps = 100;
   uint64_t seed = 9;
 };
@@ -261,9 +308,33 @@ int Run(const Flags& flags, NoctuaConfig config) {
                           j["val"]["median_translation_m"].get<double>(),
                           j["val"]["median_match_error_px"].get<double>());
     }
+    // The same networks with RANSAC weighing the matches otherwise (inference.match_weights).
+    for (const std::string& w : flags.eval_match_weights) {
+      if (w == config.inference.match_weights) continue;
+      NoctuaConfig c = config;
+      c.inference.match_weights = w;
+      NOCTUA_RETURN_IF_ERROR(c.inference.Validate());
+      NOCTUA_ASSIGN_OR_RETURN(SetEvaluation t,
+                              EvaluateSet(*bundle, **train_loader, train.size(), c, *mount));
+      nlohmann::json& jw = j["match_weights"][w];
+      jw["train"] = t.Json();
+      line += fmt::format("\n  match weights {}: train success {:5.1f} % med dt {:.3f} m", w,
+                          100.0 * jw["train"]["success_rate"].get<double>(),
+                          jw["train"]["median_translation_m"].get<double>());
+      if (val_loader) {
+        NOCTUA_ASSIGN_OR_RETURN(SetEvaluation v,
+                                EvaluateSet(*bundle, *val_loader, val.size(), c, *mount));
+        jw["val"] = v.Json();
+        line += fmt::format("  val: success {:5.1f} % med dt {:.3f} m",
+                            100.0 * jw["val"]["success_rate"].get<double>(),
+                            jw["val"]["median_translation_m"].get<double>());
+      }
+    }
     if (flags.diagnose) {
       NOCTUA_ASSIGN_OR_RETURN(PairBatch first, (*train_loader)->Read({0}));
       j["diagnosis"] = Diagnose(*bundle, first, config);
+      NOCTUA_ASSIGN_OR_RETURN(j["diagnosis"]["gradient_balance"],
+                              GradientBalance(*bundle, first, config));
       line += "\n  diagnosis " + j["diagnosis"].dump();
     }
     std::printf("%s\n", line.c_str());
@@ -342,6 +413,8 @@ int main(int argc, char** argv) {
   app.add_option("--save", f.save, "write the trained networks to this checkpoint");
   app.add_option("--keypoint-only-steps", f.keypoint_only_steps,
                  "steps of the keypoint-only warm-up (the pose loss off)");
+  app.add_option("--eval-match-weights", f.eval_match_weights,
+                 "also evaluate with these inference.match_weights (scores, zncc, uniform)");
   app.add_flag("--diagnose", f.diagnose, "at each evaluation, examine the matcher on pair 0");
   app.add_option("--seed", f.seed, "network initialisation seed");
   app.add_option("--threads", f.threads, "intra-op threads (0: libtorch's default)");

@@ -201,6 +201,10 @@ Status InferenceOptions::Validate() const {
     return InvalidArgumentError(fmt::format(
         "inference.batch_wait_us: must be in [0, 1000000] (got {})", batch_wait_us));
   }
+  if (match_weights != "scores" && match_weights != "zncc" && match_weights != "uniform") {
+    return InvalidArgumentError(fmt::format(
+        "inference.match_weights: must be scores, zncc or uniform (got '{}')", match_weights));
+  }
   return Status::Ok();
 }
 
@@ -220,6 +224,9 @@ void InferenceOptions::VisitFields(FieldVisitor& v) {
           "pairs (1: off)");
   v.Field("batch_wait_us", batch_wait_us,
           "LocalizePair: how long a batch that is not full waits for more requests (0: none)");
+  v.Field("match_weights", match_weights,
+          "what a match weighs in RANSAC: scores (the paper: 0.5 (zncc + 1) x both keypoint "
+          "scores), zncc (0.5 (zncc + 1)) or uniform");
 }
 
 }  // namespace noctua

@@ -183,6 +183,11 @@ struct InferenceOptions {
   // How long a batch that is not full waits for more requests, microseconds. 0: it takes
   // what is queued when the device is free, so a lone request waits for nothing.
   int batch_wait_us = 0;
+  // What each soft match weighs in RANSAC (its sampling pool, the weighted SVD fits and the
+  // Gauss-Newton refinement): "scores", the paper's 0.5 (ZNCC + 1) x source score x target
+  // score; "zncc", 0.5 (ZNCC + 1) alone; "uniform", 1 for every match with depth at both
+  // ends. Training's pose loss always uses the paper's weights.
+  std::string match_weights = "scores";
 
   Status Validate() const;  // INVALID_ARGUMENT naming the field ("inference.disparity: ...")
   void VisitFields(FieldVisitor& v);

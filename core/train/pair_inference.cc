@@ -60,6 +60,19 @@ bool NetworksInBf16(const ModelBundle& bundle, const NoctuaConfig& config) {
   return config.inference.Bf16() && bundle.device.is_cuda();
 }
 
+// inference.match_weights: RANSAC's weights for the matches of `m` ("scores" keeps the
+// paper's). A match without depth at either end keeps weight 0 in every mode.
+Status ApplyMatchWeights(const std::string& mode, PairMatches* m) {
+  if (mode == "scores") return Status::Ok();
+  return CatchTorchErrors("match weights", [&]() -> Status {
+    const at::Tensor valid = m->valid.to(at::kBool);
+    const at::Tensor w = mode == "zncc" ? (0.5 * (m->matches.zncc + 1.0)).clamp_min(0.0)
+                                        : at::ones_like(m->weights);
+    m->weights = at::where(valid, w, at::zeros_like(w));
+    return Status::Ok();
+  });
+}
+
 }  // namespace
 
 bool SourceFeaturesReusable(const ModelBundle& bundle) {
@@ -146,6 +159,7 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
   NOCTUA_ASSIGN_OR_RETURN(PairMatches m,
                           MatchPair(f.source, f.target, in.source_disparity.to(dev),
                                     in.target_disparity.to(dev), camera, matcher));
+  NOCTUA_RETURN_IF_ERROR(ApplyMatchWeights(config.inference.match_weights, &m));
   lap(&tm.matching_ms);
   NOCTUA_RETURN_IF_ERROR(CheckCancelled("ransac"));
   NOCTUA_ASSIGN_OR_RETURN(std::vector<RansacResult> rs, RansacPoses(m, camera.calibration(), ransac));
