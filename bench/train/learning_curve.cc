@@ -308,27 +308,23 @@ int Run(const Flags& flags, NoctuaConfig config) {
                           j["val"]["median_translation_m"].get<double>(),
                           j["val"]["median_match_error_px"].get<double>());
     }
-    // The same networks with RANSAC weighing the matches otherwise (inference.match_weights).
+    // The same networks with RANSAC weighing the matches otherwise (inference.match_weights),
+    // on the held-out pairs (the training pairs when there are none): "val" or "train".
     for (const std::string& w : flags.eval_match_weights) {
       if (w == config.inference.match_weights) continue;
       NoctuaConfig c = config;
       c.inference.match_weights = w;
       NOCTUA_RETURN_IF_ERROR(c.inference.Validate());
-      NOCTUA_ASSIGN_OR_RETURN(SetEvaluation t,
-                              EvaluateSet(*bundle, **train_loader, train.size(), c, *mount));
-      nlohmann::json& jw = j["match_weights"][w];
-      jw["train"] = t.Json();
-      line += fmt::format("\n  match weights {}: train success {:5.1f} % med dt {:.3f} m", w,
-                          100.0 * jw["train"]["success_rate"].get<double>(),
-                          jw["train"]["median_translation_m"].get<double>());
-      if (val_loader) {
-        NOCTUA_ASSIGN_OR_RETURN(SetEvaluation v,
-                                EvaluateSet(*bundle, *val_loader, val.size(), c, *mount));
-        jw["val"] = v.Json();
-        line += fmt::format("  val: success {:5.1f} % med dt {:.3f} m",
-                            100.0 * jw["val"]["success_rate"].get<double>(),
-                            jw["val"]["median_translation_m"].get<double>());
-      }
+      PairLoader& loader = val_loader ? *val_loader : **train_loader;
+      const char* set = val_loader ? "val" : "train";
+      NOCTUA_ASSIGN_OR_RETURN(
+          SetEvaluation e, EvaluateSet(*bundle, loader, val_loader ? val.size() : train.size(),
+                                       c, *mount));
+      nlohmann::json& jw = j["match_weights"][w][set];
+      jw = e.Json();
+      line += fmt::format("\n  match weights {}: {} success {:5.1f} % med dt {:.3f} m", w, set,
+                          100.0 * jw["success_rate"].get<double>(),
+                          jw["median_translation_m"].get<double>());
     }
     if (flags.diagnose) {
       NOCTUA_ASSIGN_OR_RETURN(PairBatch first, (*train_loader)->Read({0}));
@@ -414,7 +410,8 @@ int main(int argc, char** argv) {
   app.add_option("--keypoint-only-steps", f.keypoint_only_steps,
                  "steps of the keypoint-only warm-up (the pose loss off)");
   app.add_option("--eval-match-weights", f.eval_match_weights,
-                 "also evaluate with these inference.match_weights (scores, zncc, uniform)");
+                 "also evaluate the held-out pairs (or, without any, the training pairs) with "
+                 "these inference.match_weights (scores, zncc, uniform)");
   app.add_flag("--diagnose", f.diagnose, "at each evaluation, examine the matcher on pair 0");
   app.add_option("--seed", f.seed, "network initialisation seed");
   app.add_option("--threads", f.threads, "intra-op threads (0: libtorch's default)");

@@ -56,6 +56,8 @@ TEST(ConfigTest, ParsesAndValidatesNamingTheField) {
       {R"({"train": {"learning_rate": -1}})", "train.learning_rate"},
       {R"({"train": {"weights": {"pose": -2}}})", "train.weights.pose"},
       {R"({"trian": {}})", "trian: unknown field"},
+      {R"({"inference": {"match_weights": "scores2"}})",
+       "inference.match_weights: must be scores, zncc or uniform"},
       {R"({"camera": {"calibration": {"fu": null}}})", "camera.calibration.fu: expected a number, got null"},
   };
   for (const Case& c : cases) {
