@@ -8,6 +8,7 @@
 // goes to --json (JSON lines), for docs/results.md's learning curves.
 //
 //   learning_curve --data DIR --manifest FILE --method featnet [--train-pairs 8]
+//                  [--train-eval-pairs 0]
 //                  [--val-pairs 0] [--steps 100] [--eval-every 20] [--json curve.jsonl]
 //                  [--device cpu|cuda:N] [--eval-match-weights zncc uniform] [--diagnose]
 //                  [--config cfg.json] [--set train.learning_rate=1e-4 ...]
@@ -227,6 +228,7 @@ StatusOr<nlohmann::json> GradientBalance(ModelBundle& bundle, const PairBatch& b
 struct Flags {
   std::string data, manifest, method = "featnet", json, init, save, device = "cpu";
   int train_pairs = 8, val_pairs = 0, eval_every = 20, threads = 0, keypoint_only_steps = 0;
+  int train_eval_pairs = 0;  // 0: every training pair
   bool diagnose = false;
   std::vector<std::string> eval_match_weights;
   int64_t steps = 100;
@@ -287,10 +289,14 @@ int Run(const Flags& flags, NoctuaConfig config) {
   if (!flags.json.empty()) log.open(flags.json, std::ios::app);
   const Clock::time_point t0 = Clock::now();
   auto seconds = [&]() { return std::chrono::duration<double>(Clock::now() - t0).count(); };
+  // The training pairs an evaluation localizes: the first --train-eval-pairs of them.
+  const size_t train_eval = flags.train_eval_pairs > 0
+      ? std::min(train.size(), static_cast<size_t>(flags.train_eval_pairs))
+      : train.size();
   auto evaluate = [&](int64_t step) -> Status {
     const double t_eval = seconds();
     NOCTUA_ASSIGN_OR_RETURN(SetEvaluation tr,
-                            EvaluateSet(*bundle, **train_loader, train.size(), config, *mount));
+                            EvaluateSet(*bundle, **train_loader, train_eval, config, *mount));
     nlohmann::json j = {{"step", step}, {"seconds", t_eval}, {"train", tr.Json()}};
     std::string line = fmt::format(
         "eval step {:4d} {:6.0f} s  train: success {:5.1f} % med dt {:.3f} m med dyaw {:.2f} deg "
@@ -318,7 +324,7 @@ int Run(const Flags& flags, NoctuaConfig config) {
       PairLoader& loader = val_loader ? *val_loader : **train_loader;
       const char* set = val_loader ? "val" : "train";
       NOCTUA_ASSIGN_OR_RETURN(
-          SetEvaluation e, EvaluateSet(*bundle, loader, val_loader ? val.size() : train.size(),
+          SetEvaluation e, EvaluateSet(*bundle, loader, val_loader ? val.size() : train_eval,
                                        c, *mount));
       nlohmann::json& jw = j["match_weights"][w][set];
       jw = e.Json();
@@ -401,6 +407,8 @@ int main(int argc, char** argv) {
   app.add_option("--manifest", f.manifest, "its manifest")->required();
   app.add_option("--method", f.method, "a single-stage learned method");
   app.add_option("--train-pairs", f.train_pairs, "the first N pairs of the train split");
+  app.add_option("--train-eval-pairs", f.train_eval_pairs,
+                 "evaluations localize the first N training pairs (0: all of them)");
   app.add_option("--val-pairs", f.val_pairs, "the first N pairs of the test split (held out)");
   app.add_option("--steps", f.steps, "optimiser steps");
   app.add_option("--eval-every", f.eval_every, "steps between evaluations");
