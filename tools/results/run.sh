@@ -134,6 +134,14 @@ drain() {
 }
 
 # --- Configs ----------------------------------------------------------------------------
+# At 256 x 192 and below OpenCV's detector thresholds (tuned for photographs) leave SIFT and
+# SURF a handful of features a rendered frame: lowered, SIFT localized 6 of 9 day pairs of a
+# 256 x 192 world instead of 2, SURF 4 instead of 1 (docs/results.md, "starved of features").
+features_json=""
+if [ "$w" -le 256 ]; then
+  features_json=', "features": {"classical": {"sift": {"contrast_threshold": 0.01},
+                                "surf": {"hessian_threshold": 0.0005}}}'
+fi
 write_configs() {
   cat > "$out/config-A.json" <<EOF
 {
@@ -144,7 +152,7 @@ write_configs() {
   "data": {"pairs": {"train_pairs": $train_pairs, "test_pairs": $test_pairs, "seed": 1,
                      "query_runs": [$(seq_csv 1 $((a_runs - 1)))], "test_runs": [$a_test]},
            "loader": {"workers": $loader_workers, "disparity_cache": "$out/cache-A"}},
-  "train": {"batch_size": $batch, "learning_rate": $lr, "seed": 1, "epochs": 1000$train_extra}$models_json
+  "train": {"batch_size": $batch, "learning_rate": $lr, "seed": 1, "epochs": 1000$train_extra}$features_json$models_json
 }
 EOF
   cat > "$out/config-B.json" <<EOF
@@ -161,7 +169,7 @@ EOF
                          "max_cloudiness": 0.35}},
   "data": {"pairs": {"train_pairs": 0, "test_pairs": $b_test_pairs, "seed": 2,
                      "query_runs": [$(seq_csv 1 $((b_runs - 1)))],
-                     "test_runs": [$(seq_csv 1 $((b_runs - 1)))]}}$models_json
+                     "test_runs": [$(seq_csv 1 $((b_runs - 1)))]}}$features_json$models_json
 }
 EOF
 }
