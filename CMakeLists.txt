@@ -88,6 +88,7 @@ endif()
 # ---- Project ------------------------------------------------------------------------------
 add_subdirectory(proto)
 add_subdirectory(core)
+add_subdirectory(rpc)
 add_subdirectory(client)
 add_subdirectory(server)
 add_subdirectory(worker)

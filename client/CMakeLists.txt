@@ -11,7 +11,7 @@ endif()
 # `noctua localize` and RemoteLocalizer, the Localizer over the LocalizePair RPC (issue 6).
 add_library(noctua_remote_localizer remote_localizer.cc rpc_flags.cc)
 target_link_libraries(noctua_remote_localizer
-  PUBLIC noctua_localization_convert noctua_proto gRPC::grpc++ CLI11::CLI11
+  PUBLIC noctua_rpc noctua_localization_convert noctua_proto gRPC::grpc++ CLI11::CLI11
   PRIVATE fmt::fmt)
 noctua_target_warnings(noctua_remote_localizer)
 if(TARGET noctua_localize)
@@ -23,4 +23,4 @@ endif()
 
 # `noctua job submit|status|list|watch|cancel`: the coordinator's Jobs service (issue 5).
 target_sources(noctua PRIVATE job_command.cc)
-target_link_libraries(noctua PRIVATE noctua_coordinator_client noctua_proto noctua_proto_convert)
+target_link_libraries(noctua PRIVATE noctua_rpc noctua_proto noctua_proto_convert)

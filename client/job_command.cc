@@ -16,7 +16,8 @@
 #include "core/util/json_fields.h"
 #include "noctua/v1/jobs.grpc.pb.h"
 #include "proto/convert/status_convert.h"
-#include "server/coordinator/rpc_security.h"
+#include "rpc/tls.h"
+#include "rpc/token.h"
 
 namespace noctua {
 namespace {
@@ -267,7 +268,7 @@ void AddConnectionFlags(CLI::App* cmd, ConnectionFlags* f) {
       ->capture_default_str();
   cmd->add_option("--token-file", f->token_file,
                   "File holding the coordinator's shared token (default: $NOCTUA_TOKEN)");
-  AddClientTlsFlags(cmd, &f->tls);
+  AddClientTlsFlags(cmd, &f->tls, "coordinator");
   cmd->add_option("--timeout", f->timeout_s, "Seconds to wait for each answer")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);

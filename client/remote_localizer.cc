@@ -3,15 +3,11 @@
 #include <chrono>
 #include <thread>
 
-#include <chrono>
-
 #include <fmt/format.h>
-#include <grpcpp/create_channel.h>
-#include <grpcpp/security/credentials.h>
-#include <grpcpp/support/channel_arguments.h>
 
 #include "proto/convert/localization_convert.h"
 #include "proto/convert/status_convert.h"
+#include "rpc/token.h"
 
 namespace noctua {
 namespace {
@@ -43,27 +39,13 @@ Status RpcStatus(const grpc::Status& s, std::string_view rpc, const std::string&
 }  // namespace
 
 std::shared_ptr<grpc::Channel> CreateLocalizerChannel(const RpcClientOptions& options) {
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(64 << 20);
-  args.SetMaxSendMessageSize(-1);
-  if (!options.tls_server_name.empty()) {
-    args.SetSslTargetNameOverride(options.tls_server_name);
-  }
-  std::shared_ptr<grpc::ChannelCredentials> credentials;
-  if (options.tls) {
-    grpc::SslCredentialsOptions ssl;
-    ssl.pem_root_certs = options.tls_root_pem;
-    credentials = grpc::SslCredentials(ssl);
-  } else {
-    credentials = grpc::InsecureChannelCredentials();
-  }
-  return grpc::CreateCustomChannel(options.server, credentials, args);
+  return MakeChannel(options.server, options.tls);
 }
 
 void PrepareClientContext(const RpcClientOptions& options, grpc::ClientContext* context) {
   context->set_deadline(std::chrono::system_clock::now() +
                         std::chrono::milliseconds(static_cast<int64_t>(options.timeout_s * 1e3)));
-  if (!options.token.empty()) context->AddMetadata("authorization", "Bearer " + options.token);
+  AddToken(context, options.token);
 }
 
 RemoteLocalizer::RemoteLocalizer(RemoteLocalizerOptions options,

@@ -23,6 +23,7 @@
 #include "core/localize/localizer.h"
 #include "core/util/status.h"
 #include "noctua/v1/localization.grpc.pb.h"
+#include "rpc/tls.h"
 
 namespace noctua {
 
@@ -30,9 +31,7 @@ namespace noctua {
 struct RpcClientOptions {
   std::string server = "127.0.0.1:50052";  // host:port
   std::string token;                      // sent as "authorization: Bearer <token>" if set
-  bool tls = false;                       // TLS with the system roots or tls_root_pem
-  std::string tls_root_pem;               // PEM roots to trust (e.g. a self-signed cert)
-  std::string tls_server_name;            // override of the name checked in the certificate
+  ClientTls tls;                          // plaintext unless tls.enabled (rpc/tls.h)
   double timeout_s = 120;                 // deadline of each call
 };
 

@@ -1,10 +1,7 @@
 #include "client/rpc_flags.h"
 
-#include <cctype>
-
-#include <fmt/format.h>
-
-#include "core/util/files.h"
+#include "rpc/tls.h"
+#include "rpc/token.h"
 
 namespace noctua {
 
@@ -27,26 +24,14 @@ void AddRpcFlags(CLI::App* cmd, const std::string& server_help, RpcFlags* flags)
 StatusOr<RpcClientOptions> ToRpcClientOptions(const RpcFlags& flags) {
   RpcClientOptions rpc;
   rpc.server = flags.server;
-  rpc.tls = flags.tls || !flags.tls_ca.empty();
-  rpc.tls_server_name = flags.tls_server_name;
   rpc.timeout_s = flags.timeout_s;
-  if (!flags.tls_ca.empty()) {
-    StatusOr<std::string> pem = ReadFileToString(flags.tls_ca);
-    if (!pem.ok()) return pem.status().WithContext("--tls-ca");
-    rpc.tls_root_pem = *pem;
-  }
-  if (!flags.token_file.empty()) {
-    StatusOr<std::string> token = ReadFileToString(flags.token_file);
-    if (!token.ok()) {
-      return InvalidArgumentError(
-          fmt::format("--token-file {}: cannot read it", flags.token_file));
-    }
-    std::string t = *token;
-    while (!t.empty() && std::isspace(static_cast<unsigned char>(t.back()))) t.pop_back();
-    size_t start = 0;
-    while (start < t.size() && std::isspace(static_cast<unsigned char>(t[start]))) ++start;
-    rpc.token = t.substr(start);
-  }
+  TlsFlags tls;
+  tls.ca = flags.tls_ca;
+  tls.system_roots = flags.tls;
+  tls.server_name = flags.tls_server_name;
+  NOCTUA_ASSIGN_OR_RETURN(rpc.tls, LoadClientTls(tls));
+  // Without --token-file, $NOCTUA_TOKEN (as the coordinator's clients do).
+  NOCTUA_ASSIGN_OR_RETURN(rpc.token, LoadToken(flags.token_file));
   return rpc;
 }
 

@@ -8,7 +8,8 @@
 #include "core/config/command_line.h"
 #include "core/util/files.h"
 #include "server/coordinator/coordinator.h"
-#include "server/coordinator/rpc_security.h"
+#include "rpc/tls.h"
+#include "rpc/token.h"
 #include "server/grpc_server.h"
 
 int main(int argc, char** argv) {

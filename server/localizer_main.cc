@@ -25,8 +25,9 @@
 #include "core/config/command_line.h"
 #include "core/localize/localizer.h"
 #include "core/util/files.h"
+#include "rpc/tls.h"
+#include "rpc/token.h"
 #include "server/grpc_server.h"
-#include "server/localizer/auth.h"
 #include "server/localizer/localization_service.h"
 #include "server/localizer/metrics.h"
 #include "server/localizer/metrics_http.h"
@@ -54,8 +55,7 @@ struct LocalizerFlags {
   int metrics_port = -1;
   std::string metrics_address = "127.0.0.1";
   std::string metrics_port_file;
-  std::string tls_cert;
-  std::string tls_key;
+  TlsFlags tls;  // --tls-cert, --tls-key
   std::string token_file;
 };
 
@@ -122,29 +122,16 @@ void AddLocalizerFlags(CLI::App* app, LocalizerFlags* f) {
       ->capture_default_str();
   app->add_option("--metrics-port-file", f->metrics_port_file,
                   "Write the bound metrics port to this file (for scripts and tests)");
-  app->add_option("--tls-cert", f->tls_cert, "PEM certificate chain: serve TLS (with --tls-key)");
-  app->add_option("--tls-key", f->tls_key, "PEM private key of --tls-cert");
+  AddServerTlsFlags(app, &f->tls);
   app->add_option("--token-file", f->token_file,
                   "File holding a shared token; every call must then send 'authorization: "
                   "Bearer <token>' (UNAUTHENTICATED otherwise); also enables ReloadModel");
 }
 
+// TLS credentials, or null for plaintext (ServerShell's convention).
 StatusOr<std::shared_ptr<grpc::ServerCredentials>> MakeCredentials(const LocalizerFlags& f) {
-  if (f.tls_cert.empty() && f.tls_key.empty()) return std::shared_ptr<grpc::ServerCredentials>();
-  if (f.tls_cert.empty() || f.tls_key.empty()) {
-    return InvalidArgumentError("--tls-cert and --tls-key: give both or neither");
-  }
-  StatusOr<std::string> cert = ReadFileToString(f.tls_cert);
-  if (!cert.ok()) {
-    return InvalidArgumentError(fmt::format("--tls-cert {}: cannot read it", f.tls_cert));
-  }
-  StatusOr<std::string> key = ReadFileToString(f.tls_key);
-  if (!key.ok()) {
-    return InvalidArgumentError(fmt::format("--tls-key {}: cannot read it", f.tls_key));
-  }
-  grpc::SslServerCredentialsOptions options;
-  options.pem_key_cert_pairs.push_back({*key, *cert});
-  return grpc::SslServerCredentials(options);
+  if (f.tls.cert.empty() && f.tls.key.empty()) return std::shared_ptr<grpc::ServerCredentials>();
+  return MakeServerCredentials(f.tls);
 }
 
 // SIGHUP: reload the served spec (its checkpoint re-read from the same path). A handler, not

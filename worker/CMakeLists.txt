@@ -12,7 +12,7 @@ if(NOCTUA_WITH_TORCH)
     default_models.cc
     worker.cc)
   target_link_libraries(noctua_worker
-    PUBLIC noctua_checkpoint noctua_train noctua_config noctua_coordinator_client noctua_proto
+    PUBLIC noctua_checkpoint noctua_train noctua_config noctua_rpc noctua_proto
            noctua_proto_convert
            ${TORCH_LIBRARIES} gRPC::grpc++)
   target_include_directories(noctua_worker SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
@@ -31,7 +31,7 @@ if(NOCTUA_WITH_TORCH)
 endif()
 
 add_executable(noctua-worker worker_main.cc)
-target_link_libraries(noctua-worker PRIVATE noctua_config noctua_coordinator_client gRPC::grpc++)
+target_link_libraries(noctua-worker PRIVATE noctua_config noctua_rpc gRPC::grpc++)
 if(NOCTUA_WITH_TORCH)
   target_link_libraries(noctua-worker PRIVATE noctua_worker)
   target_compile_definitions(noctua-worker PRIVATE NOCTUA_WORKER_WITH_TORCH)

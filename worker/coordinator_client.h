@@ -18,7 +18,7 @@
 #include "core/util/status.h"
 #include "noctua/v1/workers.grpc.pb.h"
 #include "proto/convert/status_convert.h"
-#include "server/coordinator/rpc_security.h"
+#include "rpc/token.h"
 
 namespace noctua {
 

@@ -14,7 +14,7 @@
 #include <spdlog/spdlog.h>
 
 #include "core/util/files.h"
-#include "server/coordinator/file_crc.h"
+#include "rpc/file_crc.h"
 #include "worker/grad_reducer.h"
 #include "worker/rpc_store.h"
 

@@ -16,7 +16,8 @@
 #include <spdlog/spdlog.h>
 
 #include "core/config/command_line.h"
-#include "server/coordinator/rpc_security.h"
+#include "rpc/tls.h"
+#include "rpc/token.h"
 #ifdef NOCTUA_WORKER_WITH_TORCH
 #include <ATen/Parallel.h>
 
@@ -87,7 +88,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--token-file", token_file,
                  "File holding the coordinator's shared token (default: $NOCTUA_TOKEN)");
-  AddClientTlsFlags(&app, &tls);
+  AddClientTlsFlags(&app, &tls, "coordinator");
   app.add_option("--name", name, "Name shown in job listings (default: hostname:pid)");
   app.add_option("--host", host,
                  "Address this worker's collective binds and peers connect to (reachable by "

@@ -15,8 +15,8 @@
 #include "core/util/files.h"
 #include "noctua/v1/workers.grpc.pb.h"
 #include "server/coordinator/coordinator.h"
-#include "server/coordinator/file_crc.h"
-#include "server/coordinator/rpc_security.h"
+#include "rpc/file_crc.h"
+#include "rpc/token.h"
 
 namespace noctua {
 namespace {

@@ -202,7 +202,11 @@ StatusOr<nlohmann::json> GradientBalance(ModelBundle& bundle, const PairBatch& b
     NOCTUA_ASSIGN_OR_RETURN(std::unique_ptr<StageTrainer> t, StageTrainer::Create(&bundle, 0, c));
     t->ZeroGrad();
     NOCTUA_ASSIGN_OR_RETURN(StepLosses l, t->ForwardBackward(b, /*pose_enabled=*/true));
-    nlohmann::json j = {{"loss", l.terms.count(term.name) ? l.terms.at(term.name) : 0.0},
+    if (!l.terms.count(term.name)) {  // not a loss of this method (style without TransNet)
+      t->ZeroGrad();
+      continue;
+    }
+    nlohmann::json j = {{"loss", l.terms.at(term.name)},
                         {"weight", config.train.weights.*term.weight}};
     auto add = [&](const torch::nn::Module* m, const std::string& group,
                    const std::string& prefix) {

@@ -16,7 +16,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include "server/coordinator/job_store.h"
-#include "server/coordinator/rpc_security.h"
+#include "rpc/token.h"
 #include "server/coordinator/services.h"
 
 namespace noctua {

@@ -10,7 +10,7 @@
 #include <spdlog/spdlog.h>
 
 #include "core/util/files.h"
-#include "server/coordinator/file_crc.h"
+#include "rpc/file_crc.h"
 
 namespace noctua {
 namespace {

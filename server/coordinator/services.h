@@ -7,7 +7,7 @@
 #include "noctua/v1/jobs.grpc.pb.h"
 #include "noctua/v1/workers.grpc.pb.h"
 #include "server/coordinator/job_store.h"
-#include "server/coordinator/rpc_security.h"
+#include "rpc/token.h"
 
 namespace noctua {
 

@@ -4,12 +4,11 @@ add_library(noctua_localizer_service
   work_queue.cc
   metrics.cc
   metrics_http.cc
-  auth.cc
   model_holder.cc
   keyframe_cache.cc
   localization_service.cc)
 target_link_libraries(noctua_localizer_service
-  PUBLIC noctua_localize_base noctua_localization_convert noctua_proto noctua_data noctua_geometry noctua_util
+  PUBLIC noctua_rpc noctua_localize_base noctua_localization_convert noctua_proto noctua_data noctua_geometry noctua_util
          gRPC::grpc++ Threads::Threads
   PRIVATE fmt::fmt spdlog::spdlog)
 noctua_target_warnings(noctua_localizer_service)

@@ -29,7 +29,7 @@
 #include "core/util/cancellation.h"
 #include "noctua/v1/localization.grpc.pb.h"
 #include "proto/convert/localization_convert.h"
-#include "server/localizer/auth.h"
+#include "rpc/token.h"
 #include "server/localizer/keyframe_cache.h"
 #include "server/localizer/metrics.h"
 #include "server/localizer/model_holder.h"

@@ -14,7 +14,8 @@
 #include "noctua/v1/jobs.grpc.pb.h"
 #include "noctua/v1/workers.grpc.pb.h"
 #include "server/coordinator/coordinator.h"
-#include "server/coordinator/rpc_security.h"
+#include "rpc/tls.h"
+#include "rpc/token.h"
 
 namespace noctua {
 namespace {

@@ -12,7 +12,7 @@
 #include <gtest/gtest.h>
 
 #include "core/util/files.h"
-#include "server/coordinator/file_crc.h"
+#include "rpc/file_crc.h"
 
 namespace noctua {
 namespace {

@@ -16,13 +16,14 @@
 #include <thread>
 
 #include <ATen/ATen.h>
+#include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <torch/csrc/autograd/grad_mode.h>
 
 #include "core/util/files.h"
 #include "proto/convert/status_convert.h"
-#include "server/coordinator/rpc_security.h"
+#include "rpc/token.h"
 
 namespace noctua {
 

@@ -1,4 +1,4 @@
-#include "server/coordinator/file_crc.h"
+#include "rpc/file_crc.h"
 
 #include <cstdio>
 #include <vector>

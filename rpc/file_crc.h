@@ -1,7 +1,7 @@
 // The checksum a CheckpointRef carries: zlib's crc32 of a whole file, read in 1 MiB chunks.
 // Shared by the coordinator (verifying commits) and the workers (verifying restores).
-#ifndef NOCTUA_SERVER_COORDINATOR_FILE_CRC_H_
-#define NOCTUA_SERVER_COORDINATOR_FILE_CRC_H_
+#ifndef NOCTUA_RPC_FILE_CRC_H_
+#define NOCTUA_RPC_FILE_CRC_H_
 
 #include <cstdint>
 #include <string>
@@ -15,4 +15,4 @@ StatusOr<uint32_t> FileCrc32(const std::string& path);
 
 }  // namespace noctua
 
-#endif  // NOCTUA_SERVER_COORDINATOR_FILE_CRC_H_
+#endif  // NOCTUA_RPC_FILE_CRC_H_
