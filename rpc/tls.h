@@ -19,8 +19,8 @@ struct TlsFlags {
   std::string cert;         // server: PEM certificate chain
   std::string key;          // server: PEM private key
   std::string ca;           // client: PEM roots to trust (enables TLS on the client)
-  bool system_roots = false;  // client: TLS with the system's roots when no ca is given
   std::string server_name;  // client: expected name in the server's certificate
+  bool system_roots = false;  // client: TLS with the system's roots when no ca is given
 };
 
 // --tls-cert/--tls-key on a server; --tls-ca/--tls-server-name on a client (`peer` names

@@ -243,7 +243,9 @@ TEST_F(CoordinatorRpcTest, TlsWithTheTokenWorksAndPlaintextIsRejected) {
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(3));
   v1::ListJobsResponse resp;
   EXPECT_FALSE(plain->ListJobs(&ctx, v1::ListJobsRequest(), &resp).ok());
-  EXPECT_FALSE(MakeServerCredentials(TlsFlags{cert, "", "", ""}).ok());  // key missing
+  TlsFlags no_key;
+  no_key.cert = cert;
+  EXPECT_FALSE(MakeServerCredentials(no_key).ok());  // key missing
 }
 
 TEST(RpcSecurityTest, TokenFilesAreCreatedPrivateAndReadBack) {
