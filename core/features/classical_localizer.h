@@ -43,6 +43,8 @@ struct ClassicalFeatures {
   std::vector<int> classes;             // SURF: sign of the Laplacian; empty for SIFT and ORB
   cv::Mat descriptors;                  // CV_32F rows (SURF, SIFT) or CV_8U rows (ORB)
   bool binary = false;                  // Hamming distance
+  int image_width = 0;                  // the image the points lie in (learned matchers read it)
+  int image_height = 0;
   size_t size() const { return points.size(); }
 };
 

@@ -248,22 +248,56 @@ struct XFeatOptions {
   }
 };
 
+// The `xfeat-lighterglue` row's matcher (core/models/lightglue.h); its keypoints and
+// descriptors are features.xfeat's.
+struct LighterGlueOptions {
+  std::string weights;  // empty: DefaultLighterGlueWeightsPath() (core/models/lightglue.h)
+  double filter_threshold = 0.1;
+  double width_confidence = 0.95;
+  double depth_confidence = -1;
+
+  Status Validate() const {
+    if (!(filter_threshold >= 0 && filter_threshold < 1)) {
+      return InvalidArgumentError("lighterglue.filter_threshold: must be in [0, 1)");
+    }
+    if (!(width_confidence <= 1) || !(depth_confidence <= 1)) {
+      return InvalidArgumentError(
+          "lighterglue.width_confidence and depth_confidence: must be <= 1 (<= 0: off)");
+    }
+    return Status::Ok();
+  }
+  void VisitFields(FieldVisitor& v) {
+    v.Field("weights", weights,
+            "xfeat_lighterglue.ntf from tools/fetch_xfeat.sh; empty: $NOCTUA_WEIGHTS_DIR or "
+            "~/.cache/noctua/weights");
+    v.Field("filter_threshold", filter_threshold,
+            "a match's probability must exceed this (the package's min_conf)");
+    v.Field("width_confidence", width_confidence,
+            "prune points whose matchability is at most 1 - this after each layer (<= 0: off)");
+    v.Field("depth_confidence", depth_confidence,
+            "stop after a layer once this share of points is confident (<= 0: off)");
+  }
+};
+
 // The "features" config section.
 struct FeatureOptions {
   ClassicalOptions classical;
   DenseSurfOptions dense_surf;
   XFeatOptions xfeat;
+  LighterGlueOptions lighterglue;
 
   Status Validate() const {
     NOCTUA_RETURN_IF_ERROR(classical.Validate().WithContext("features.classical"));
     NOCTUA_RETURN_IF_ERROR(dense_surf.Validate().WithContext("features"));
     NOCTUA_RETURN_IF_ERROR(xfeat.Validate().WithContext("features"));
+    NOCTUA_RETURN_IF_ERROR(lighterglue.Validate().WithContext("features"));
     return Status::Ok();
   }
   void VisitFields(FieldVisitor& v) {
     v.Nested("classical", classical, "SURF, SIFT and ORB localization rows");
     v.Nested("dense_surf", dense_surf, "dense SURF responses of the TransNet + SURF loss");
-    v.Nested("xfeat", xfeat, "the pretrained XFeat row");
+    v.Nested("xfeat", xfeat, "the pretrained XFeat rows' keypoints and descriptors");
+    v.Nested("lighterglue", lighterglue, "the matcher of the xfeat-lighterglue row");
   }
 };
 

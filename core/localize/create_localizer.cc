@@ -27,7 +27,11 @@ StatusOr<std::unique_ptr<Localizer>> CreateLocalizer(const LocalizerSpec& spec,
       return CreateClassicalLocalizer(ClassicalMethod::kOrb, config.features.classical,
                                       config.camera.min_depth, config.camera.max_depth);
     case FeatureSource::kXFeat:
-      return CreateXFeatLocalizer(config.features.xfeat, config.features.classical.sgbm,
+      return CreateXFeatLocalizer(config.features.xfeat,
+                                  method == Method::kXFeatLighterGlue
+                                      ? &config.features.lighterglue
+                                      : nullptr,
+                                  config.features.classical.sgbm,
                                   config.camera.min_depth, config.camera.max_depth, spec.device);
     case FeatureSource::kFeatNet:
       break;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <optional>
 #include <utility>
 #include <vector>
 
@@ -12,6 +13,7 @@
 #include "core/data/sha256.h"
 #include "core/localize/sparse_localizer.h"
 #include "core/models/device_name.h"
+#include "core/models/lightglue.h"
 #include "core/models/tensor_checks.h"
 #include "core/models/xfeat.h"
 #include "core/util/files.h"
@@ -19,11 +21,19 @@
 namespace noctua {
 namespace {
 
+// LighterGlue and its parameters, when the row matches with it.
+struct Glue {
+  LightGlue net;
+  LightGlueParams params;
+};
+
 class XFeatSparseFeatures final : public SparseFeatures {
  public:
-  XFeatSparseFeatures(XFeat net, const XFeatOptions& options)
-      : net_(std::move(net)), options_(options) {}
-  std::string_view name() const override { return "xfeat"; }
+  XFeatSparseFeatures(XFeat net, const XFeatOptions& options, std::optional<Glue> glue)
+      : net_(std::move(net)), options_(options), glue_(std::move(glue)) {}
+  std::string_view name() const override {
+    return glue_.has_value() ? "xfeat-lighterglue" : "xfeat";
+  }
 
   StatusOr<ClassicalFeatures> Extract(const cv::Mat& left) const override {
     if (left.depth() != CV_8U || (left.channels() != 1 && left.channels() != 3)) {
@@ -43,6 +53,8 @@ class XFeatSparseFeatures final : public SparseFeatures {
       const at::Tensor desc = k.descriptors.cpu().contiguous();
       const int n = static_cast<int>(points.size(0));
       ClassicalFeatures f;
+      f.image_width = image.cols;
+      f.image_height = image.rows;
       const float* p = points.data_ptr<float>();
       for (int i = 0; i < n; ++i) {
         f.points.emplace_back(p[2 * i], p[2 * i + 1]);
@@ -63,6 +75,7 @@ class XFeatSparseFeatures final : public SparseFeatures {
         return InvalidArgumentError("xfeat: descriptors must be continuous CV_32F rows of 64");
       }
     }
+    if (glue_.has_value()) return MatchWithGlue(source, target);
     return CatchTorchErrors("xfeat", [&]() -> StatusOr<std::vector<FeatureMatch>> {
       const auto tensor = [&](const cv::Mat& m) {
         return at::from_blob(const_cast<uint8_t*>(m.data), {m.rows, 64}, at::kFloat)
@@ -79,24 +92,72 @@ class XFeatSparseFeatures final : public SparseFeatures {
   }
 
  private:
+  StatusOr<std::vector<FeatureMatch>> MatchWithGlue(const ClassicalFeatures& source,
+                                                    const ClassicalFeatures& target) const {
+    const auto features = [](const ClassicalFeatures& f) {
+      LightGlueFeatures g;
+      const int64_t n = static_cast<int64_t>(f.size());
+      g.points = at::empty({n, 2}, at::kFloat);
+      float* p = g.points.data_ptr<float>();
+      for (int64_t i = 0; i < n; ++i) {
+        p[2 * i] = static_cast<float>(f.points[static_cast<size_t>(i)].x());
+        p[2 * i + 1] = static_cast<float>(f.points[static_cast<size_t>(i)].y());
+      }
+      g.descriptors = at::from_blob(const_cast<uint8_t*>(f.descriptors.data), {n, 64}, at::kFloat);
+      g.width = f.image_width;
+      g.height = f.image_height;
+      return g;
+    };
+    NOCTUA_ASSIGN_OR_RETURN(
+        const LightGlueMatches m,
+        glue_->net.Match(features(source), features(target), glue_->params));
+    std::vector<FeatureMatch> out;
+    out.reserve(m.pairs.size());
+    for (size_t k = 0; k < m.pairs.size(); ++k) {
+      // FeatureMatch holds a distance: 1 - the match probability keeps "smaller is better".
+      out.push_back({m.pairs[k].first, m.pairs[k].second, 1.0 - m.scores[k]});
+    }
+    return out;
+  }
+
   XFeat net_;
   XFeatOptions options_;
+  std::optional<Glue> glue_;
 };
 
 }  // namespace
 
 StatusOr<std::unique_ptr<Localizer>> CreateXFeatLocalizer(const XFeatOptions& options,
+                                                          const LighterGlueOptions* glue,
                                                           const ClassicalSgbmOptions& sgbm,
                                                           double min_depth, double max_depth,
                                                           const std::string& device) {
   NOCTUA_RETURN_IF_ERROR(options.Validate().WithContext("features"));
+  if (glue != nullptr) NOCTUA_RETURN_IF_ERROR(glue->Validate().WithContext("features"));
   NOCTUA_ASSIGN_OR_RETURN(const c10::Device dev, ParseDevice(device));
   const std::string path = options.weights.empty() ? DefaultXFeatWeightsPath() : options.weights;
   NOCTUA_ASSIGN_OR_RETURN(XFeat net, XFeat::Load(path, dev));
   NOCTUA_ASSIGN_OR_RETURN(std::string bytes, ReadFileToString(path));
-  const std::string version = fmt::format("xfeat@{}", Sha256Hex(bytes).substr(0, 12));
-  return CreateSparseLocalizer(std::make_unique<XFeatSparseFeatures>(std::move(net), options),
-                               sgbm, min_depth, max_depth, version);
+  std::string version = fmt::format("xfeat@{}", Sha256Hex(bytes).substr(0, 12));
+  std::optional<Glue> matcher;
+  if (glue != nullptr) {
+    const std::string glue_path =
+        glue->weights.empty() ? DefaultLighterGlueWeightsPath() : glue->weights;
+    NOCTUA_ASSIGN_OR_RETURN(LightGlue lg, LightGlue::Load(glue_path, dev));
+    if (lg.architecture().input_dim != 64) {
+      return InvalidArgumentError(fmt::format(
+          "{}: LightGlue for {}-d descriptors; XFeat's are 64-d", glue_path,
+          lg.architecture().input_dim));
+    }
+    NOCTUA_ASSIGN_OR_RETURN(std::string glue_bytes, ReadFileToString(glue_path));
+    version = fmt::format("xfeat-lighterglue@{}+{}", Sha256Hex(bytes).substr(0, 12),
+                          Sha256Hex(glue_bytes).substr(0, 12));
+    matcher = Glue{std::move(lg),
+                   {glue->filter_threshold, glue->width_confidence, glue->depth_confidence}};
+  }
+  return CreateSparseLocalizer(
+      std::make_unique<XFeatSparseFeatures>(std::move(net), options, std::move(matcher)), sgbm,
+      min_depth, max_depth, version);
 }
 
 }  // namespace noctua

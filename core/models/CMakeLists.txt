@@ -33,7 +33,8 @@ if(NOCTUA_WITH_TORCH)
     colourspace.cc
     pair_pipeline.cc
     block_matching.cc
-    xfeat.cc)
+    xfeat.cc
+    lightglue.cc)
   target_link_libraries(noctua_models
     PUBLIC noctua_models_base noctua_geometry_torch noctua_geometry noctua_util
            ${TORCH_LIBRARIES}

@@ -42,6 +42,8 @@ std::vector<MethodInfo> BuildTable() {
   t.push_back({Method::kOrb, "orb", "ORB", IT::kNone, FS::kOrb, false, false, 0, {none, none}});
   t.push_back({Method::kXFeat, "xfeat", "XFeat (pretrained)", IT::kNone, FS::kXFeat, false, false,
                0, {none, none}});
+  t.push_back({Method::kXFeatLighterGlue, "xfeat-lighterglue", "XFeat + LighterGlue (pretrained)",
+               IT::kNone, FS::kXFeat, false, false, 0, {none, none}});
   return t;
 }
 

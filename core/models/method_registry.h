@@ -12,6 +12,7 @@
 //   sift, orb              OpenCV's SIFT and ORB + stereo + RANSAC (extra classical rows)
 //   xfeat                  pretrained XFeat (PyPI weights) + mutual nearest neighbours + stereo
 //                          + RANSAC: what a practitioner would run instead (extra row)
+//   xfeat-lighterglue      the same keypoints matched by the pretrained LighterGlue (extra row)
 // Thread-safety: immutable tables; all functions are pure.
 #ifndef NOCTUA_CORE_MODELS_METHOD_REGISTRY_H_
 #define NOCTUA_CORE_MODELS_METHOD_REGISTRY_H_
@@ -37,6 +38,7 @@ enum class Method {
   kSift,
   kOrb,
   kXFeat,
+  kXFeatLighterGlue,
 };
 
 // The image transform in front of the features.

@@ -73,14 +73,16 @@ TEST(XFeatLocalizerTest, LocalizesRenderedDayAndNightPairs) {
     SCOPED_TRACE(hour);
     const testing::TinyDataset& tiny = GetTinyDataset(World(hour));
     const Tally xfeat = Evaluate("xfeat", tiny);
+    const Tally glue = Evaluate("xfeat-lighterglue", tiny);
     const Tally sift = Evaluate("sift", tiny);
-    std::printf("repeats at %.1f h: xfeat %d / %d within 0.25 m and 2 deg (%d localized); sift "
-                "%d / %d (%d)\n",
-                hour, xfeat.within, xfeat.pairs, xfeat.localized, sift.within, sift.pairs,
-                sift.localized);
+    std::printf("repeats at %.1f h: xfeat %d / %d within 0.25 m and 2 deg (%d localized); "
+                "xfeat-lighterglue %d / %d (%d); sift %d / %d (%d)\n",
+                hour, xfeat.within, xfeat.pairs, xfeat.localized, glue.within, glue.pairs,
+                glue.localized, sift.within, sift.pairs, sift.localized);
     // Measured (2026-12-21): day xfeat 4 of 6, sift 4 of 6; night xfeat 4 of 6, sift 0 of 6.
     ASSERT_GT(xfeat.pairs, 0);
     EXPECT_GE(2 * xfeat.within, xfeat.pairs);
+    EXPECT_GE(2 * glue.within, glue.pairs);
     if (hour > 20) EXPECT_GT(xfeat.within, sift.within);
   }
 }
@@ -111,6 +113,32 @@ TEST(XFeatLocalizerTest, NamesItsWeightsAndRefusesOthersFrames) {
   EXPECT_NE(missing.status().message().find("tools/fetch_xfeat.sh"), std::string::npos);
   config.features.xfeat.top_k = 0;
   EXPECT_EQ(CreateLocalizer(spec, config).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(XFeatLocalizerTest, TheLighterGlueRowNamesBothWeightFiles) {
+  const testing::TinyDataset& tiny = GetTinyDataset(World(12.5));
+  LocalizerSpec spec;
+  spec.method = "xfeat-lighterglue";
+  StatusOr<std::unique_ptr<Localizer>> a = CreateLocalizer(spec, tiny.config);
+  ASSERT_TRUE(a.ok()) << a.status();
+  EXPECT_EQ((*a)->method(), "xfeat-lighterglue");
+  // xfeat-lighterglue@<XFeat's digest>+<LighterGlue's>
+  EXPECT_EQ((*a)->model_version().rfind("xfeat-lighterglue@", 0), 0u) << (*a)->model_version();
+  EXPECT_EQ((*a)->model_version().size(), 18u + 12u + 1u + 12u) << (*a)->model_version();
+
+  NoctuaConfig config = tiny.config;
+  config.features.lighterglue.weights = ::testing::TempDir() + "/missing/glue.ntf";
+  StatusOr<std::unique_ptr<Localizer>> missing = CreateLocalizer(spec, config);
+  ASSERT_EQ(missing.status().code(), StatusCode::kNotFound);
+  EXPECT_NE(missing.status().message().find("tools/fetch_xfeat.sh"), std::string::npos);
+  config.features.lighterglue.weights = "";
+  config.features.lighterglue.filter_threshold = 1.0;
+  EXPECT_EQ(CreateLocalizer(spec, config).status().code(), StatusCode::kInvalidArgument);
+  // The plain row does not need LighterGlue's file.
+  config = tiny.config;
+  config.features.lighterglue.weights = ::testing::TempDir() + "/missing/glue.ntf";
+  spec.method = "xfeat";
+  EXPECT_TRUE(CreateLocalizer(spec, config).ok());
 }
 
 }  // namespace

@@ -210,6 +210,11 @@ if [ -f "$xfeat_weights" ]; then
 else
   log "xfeat: no $xfeat_weights (tools/fetch_xfeat.sh): its row is not evaluated"
 fi
+if [ -f "$(dirname "$xfeat_weights")/xfeat_lighterglue.ntf" ]; then
+  classical+=(xfeat-lighterglue)
+else
+  log "xfeat-lighterglue: no LighterGlue weights beside $xfeat_weights (tools/fetch_xfeat.sh)"
+fi
 evaluate() {  # evaluate WORLD METHOD
   local wd="$1" m="$2" j="$out/eval/$1-$2.json" args=()
   wanted "$m" || return 0
@@ -217,8 +222,8 @@ evaluate() {  # evaluate WORLD METHOD
   if [[ " ${learned[*]} " == *" $m "* ]]; then
     [ -f "$out/train/$m/$m.ckpt" ] || { log "eval $wd $m: no checkpoint, skipped"; return 0; }
     args=(--checkpoint "$m=$out/train/$m/$m.ckpt" --device "$device")
-  elif [ "$m" = xfeat ]; then
-    args=(--device "$device")  # a network too: on the device the learned rows use
+  elif [ "$m" = xfeat ] || [ "$m" = xfeat-lighterglue ]; then
+    args=(--device "$device")  # networks too: on the device the learned rows use
   fi
   spawn "eval-$wd-$m" "$bin/noctua" --config "$out/config-A.json" eval --data "$out/world-$wd" \
     --manifest "$out/world-$wd/manifest.txt" --method "$m" "${args[@]}" --json "$j" \
