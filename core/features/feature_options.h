@@ -255,8 +255,15 @@ struct LighterGlueOptions {
   double filter_threshold = 0.1;
   double width_confidence = 0.95;
   double depth_confidence = -1;
+  // LightGlue's cost grows with the square of the point count: at 512 x 384 on the CPU, 2048
+  // keypoints localized the same rendered pairs as 4096 (32 of 32) at a fifth of the time
+  // (docs/results.md). The strongest of features.xfeat.top_k are kept.
+  int max_keypoints = 2048;
 
   Status Validate() const {
+    if (max_keypoints < 1 || max_keypoints > 100000) {
+      return InvalidArgumentError("lighterglue.max_keypoints: must be in [1, 100000]");
+    }
     if (!(filter_threshold >= 0 && filter_threshold < 1)) {
       return InvalidArgumentError("lighterglue.filter_threshold: must be in [0, 1)");
     }
@@ -276,6 +283,8 @@ struct LighterGlueOptions {
             "prune points whose matchability is at most 1 - this after each layer (<= 0: off)");
     v.Field("depth_confidence", depth_confidence,
             "stop after a layer once this share of points is confident (<= 0: off)");
+    v.Field("max_keypoints", max_keypoints,
+            "match at most the N strongest XFeat keypoints of each image (cost grows as N^2)");
   }
 };
 

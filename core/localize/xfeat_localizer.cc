@@ -25,6 +25,7 @@ namespace {
 struct Glue {
   LightGlue net;
   LightGlueParams params;
+  int max_keypoints;
 };
 
 class XFeatSparseFeatures final : public SparseFeatures {
@@ -47,8 +48,10 @@ class XFeatSparseFeatures final : public SparseFeatures {
                                .permute({0, 3, 1, 2})
                                .to(net_.device(), at::kFloat)
                                .div_(255.0);
+      const int top_k = glue_.has_value() ? std::min(options_.top_k, glue_->max_keypoints)
+                                          : options_.top_k;
       NOCTUA_ASSIGN_OR_RETURN(XFeatKeypoints k,
-                              net_.Detect(x, options_.top_k, options_.detection_threshold));
+                              net_.Detect(x, top_k, options_.detection_threshold));
       const at::Tensor points = k.points.cpu().contiguous();
       const at::Tensor desc = k.descriptors.cpu().contiguous();
       const int n = static_cast<int>(points.size(0));
@@ -153,7 +156,8 @@ StatusOr<std::unique_ptr<Localizer>> CreateXFeatLocalizer(const XFeatOptions& op
     version = fmt::format("xfeat-lighterglue@{}+{}", Sha256Hex(bytes).substr(0, 12),
                           Sha256Hex(glue_bytes).substr(0, 12));
     matcher = Glue{std::move(lg),
-                   {glue->filter_threshold, glue->width_confidence, glue->depth_confidence}};
+                   {glue->filter_threshold, glue->width_confidence, glue->depth_confidence},
+                   glue->max_keypoints};
   }
   return CreateSparseLocalizer(
       std::make_unique<XFeatSparseFeatures>(std::move(net), options, std::move(matcher)), sgbm,

@@ -213,9 +213,11 @@ std::pair<at::Tensor, at::Tensor> LightGlue::CrossBlock(const at::Tensor& x0,
   const at::Tensor qk1 = SplitHeads(Linear(x1, prefix + ".to_qk"), h) * root_scale;
   const at::Tensor v0 = SplitHeads(Linear(x0, prefix + ".to_v"), h);
   const at::Tensor v1 = SplitHeads(Linear(x1, prefix + ".to_v"), h);
-  const at::Tensor sim = at::matmul(qk0, qk1.transpose(-2, -1));  // 1 x H x M x N
-  const at::Tensor m0 = at::matmul(at::softmax(sim, -1), v1);
-  const at::Tensor m1 = at::matmul(at::softmax(sim.transpose(-2, -1), -1), v0);
+  // The similarity is computed in both orientations: a softmax along a matrix's contiguous
+  // axis costs a fifth of one along the strided axis of its transpose (measured on the CPU,
+  // 4096 points), more than the second product does.
+  const at::Tensor m0 = at::matmul(at::softmax(at::matmul(qk0, qk1.transpose(-2, -1)), -1), v1);
+  const at::Tensor m1 = at::matmul(at::softmax(at::matmul(qk1, qk0.transpose(-2, -1)), -1), v0);
   return {Mlp(x0, Linear(MergeHeads(m0), prefix + ".to_out"), prefix),
           Mlp(x1, Linear(MergeHeads(m1), prefix + ".to_out"), prefix)};
 }
@@ -238,9 +240,12 @@ at::Tensor LightGlue::Assignment(const at::Tensor& d0, const at::Tensor& d1, int
   const at::Tensor z1 = Matchability(d1, layer)[0];                        // N x 1
   const int64_t m = sim.size(0), n = sim.size(1);
   at::Tensor scores = at::zeros({m + 1, n + 1}, sim.options());
+  // log_softmax along both axes: 2 sim - logsumexp of each row - of each column (the columns'
+  // from a contiguous transpose: a reduction along the strided axis is several times slower).
+  const at::Tensor row_lse = at::logsumexp(sim, {1}, /*keepdim=*/true);          // M x 1
+  const at::Tensor col_lse = at::logsumexp(sim.t().contiguous(), {1}).unsqueeze(0);  // 1 x N
   scores.narrow(0, 0, m).narrow(1, 0, n).copy_(
-      at::log_softmax(sim, 1) + at::log_softmax(sim, 0) + at::log_sigmoid(z0) +
-      at::log_sigmoid(z1).t());
+      2 * sim - row_lse - col_lse + at::log_sigmoid(z0) + at::log_sigmoid(z1).t());
   scores.narrow(0, 0, m).select(1, n).copy_(at::log_sigmoid(-z0).reshape({-1}));
   scores.select(0, m).narrow(0, 0, n).copy_(at::log_sigmoid(-z1).reshape({-1}));
   return scores;

@@ -83,7 +83,9 @@ TEST(XFeatLocalizerTest, LocalizesRenderedDayAndNightPairs) {
     ASSERT_GT(xfeat.pairs, 0);
     EXPECT_GE(2 * xfeat.within, xfeat.pairs);
     EXPECT_GE(2 * glue.within, glue.pairs);
-    if (hour > 20) EXPECT_GT(xfeat.within, sift.within);
+    if (hour > 20) {
+      EXPECT_GT(xfeat.within, sift.within);
+    }
   }
 }
 
