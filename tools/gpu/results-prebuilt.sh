@@ -9,7 +9,8 @@
 #   1. unpacks .gpu/prebuilt.tar.xz, the photographs of .gpu/extra.tgz and the ImageNet
 #      VGG16 of .gpu/vgg16_half.npz (tools/gpu/vgg16_half.py pack; once per machine; carry
 #      all three: without the last the networks start from seeded random weights), and uses
-#      .gpu/xfeat.ntf for the pretrained XFeat row when it is carried too;
+#      .gpu/xfeat.ntf for the pretrained XFeat row and .gpu/xfeat_lighterglue.ntf beside it for
+#      the XFeat + LighterGlue row when they are carried too;
 #   2. renders the two worlds of tools/results/run.sh --scale gpu on the CPU cores;
 #   3. trains featnet, joint and transnet-surf side by side on the GPU, TRAIN_S seconds each
 #      (default: what the deadline leaves after the evaluations), while SURF, SIFT and ORB are
@@ -59,8 +60,9 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
       log "cannot unpack .gpu/vgg16_half.npz: seeded random VGG16"
   fi
   if [ -f "$vgg" ]; then export NOCTUA_VGG16_WEIGHTS="$vgg"; log "VGG16: ImageNet ($vgg)"; fi
-  # The pretrained XFeat row (tools/fetch_xfeat.sh; carry .gpu/xfeat.ntf): run.sh evaluates it
-  # with the classical rows when the weights are there.
+  # The pretrained XFeat rows (tools/fetch_xfeat.sh; carry .gpu/xfeat.ntf and
+  # .gpu/xfeat_lighterglue.ntf): run.sh evaluates each with the classical rows when its weights
+  # are there.
   if [ -f "$root/.gpu/xfeat.ntf" ]; then export NOCTUA_WEIGHTS_DIR="$root/.gpu"; fi
   export NCCL_NVLS_ENABLE=0 TORCH_SYMM_MEM_DISABLE_MULTICAST=1 NVSHMEM_DISABLE_NVLS=1
   R=(env NOCTUA_BIN="$pre/bin" bash "$root/tools/results/run.sh" --scale "$scale" --out "$res"
@@ -69,7 +71,7 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
   # The classical rows need only the CPU: one thread each, beside the trainings' loaders.
   classical=""
   if room "$(left)" "the classical rows"; then
-    OMP_NUM_THREADS=1 "${R[@]}" --phases eval --only surf,sift,orb,xfeat --jobs 4 \
+    OMP_NUM_THREADS=1 "${R[@]}" --phases eval --only surf,sift,orb,xfeat,xfeat-lighterglue --jobs 4 \
       --deadline-s "$(left)" > "$res/logs/classical.out" 2>&1 & classical=$!
   fi
 
