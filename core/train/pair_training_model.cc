@@ -6,7 +6,6 @@
 
 #include <ATen/ATen.h>
 #include <fmt/format.h>
-#include <nlohmann/json.hpp>
 #include <torch/nn/module.h>
 
 #include "core/data/loader.h"
@@ -161,38 +160,35 @@ class PairTrainingModel final : public DataParallelModel {
 
 }  // namespace
 
+namespace {
+
+// The keys a JobSpec's model_options may set, read by the FieldVisitor JSON reader (strict:
+// unknown keys and wrong types are INVALID_ARGUMENT naming the field).
+struct ModelOptionsText {
+  std::string manifest;
+  std::string pretrained_featnet;
+  std::string init_checkpoint;
+  int stage = 0;
+
+  void VisitFields(FieldVisitor& v) {
+    v.Field("manifest", manifest, "the job's manifest; empty: <data_dir>/manifest.txt");
+    v.Field("pretrained_featnet", pretrained_featnet, "a featnet checkpoint");
+    v.Field("init_checkpoint", init_checkpoint, "start the networks from this checkpoint");
+    v.Field("stage", stage, "which stage of the method this job trains");
+  }
+};
+
+}  // namespace
+
 Status ParsePairTrainingModelOptions(const std::string& text, PairTrainingModelOptions* options) {
   if (text.empty()) return Status::Ok();
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const std::exception& e) {
-    return InvalidArgumentError(fmt::format("model_options: not JSON: {}", e.what()));
-  }
-  if (!j.is_object()) return InvalidArgumentError("model_options: must be a JSON object");
-  for (const auto& [key, value] : j.items()) {
-    if (key == "stage") {
-      if (!value.is_number_integer()) {
-        return InvalidArgumentError("model_options.stage: must be an integer");
-      }
-      options->stage = value.get<int>();
-      continue;
-    }
-    std::string* field = key == "manifest"             ? &options->manifest
-                         : key == "pretrained_featnet" ? &options->pretrained_featnet
-                         : key == "init_checkpoint"    ? &options->init_checkpoint
-                                                       : nullptr;
-    if (field == nullptr) {
-      return InvalidArgumentError(fmt::format(
-          "model_options.{}: unknown (known: manifest, pretrained_featnet, init_checkpoint, "
-          "stage)",
-          key));
-    }
-    if (!value.is_string()) {
-      return InvalidArgumentError(fmt::format("model_options.{}: must be a string", key));
-    }
-    *field = value.get<std::string>();
-  }
+  ModelOptionsText t{options->manifest, options->pretrained_featnet, options->init_checkpoint,
+                     options->stage};
+  NOCTUA_RETURN_IF_ERROR(ReadJsonFields(text, "model_options", &t));
+  options->manifest = t.manifest;
+  options->pretrained_featnet = t.pretrained_featnet;
+  options->init_checkpoint = t.init_checkpoint;
+  options->stage = t.stage;
   return Status::Ok();
 }
 
