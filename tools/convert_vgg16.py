@@ -34,7 +34,7 @@ MAGIC = b"NOCTNTF1"
 END = b"NTFEND01"
 DTYPES = {"float32": 1, "float64": 2, "int64": 3}
 CONV_INDICES = [0, 2, 5, 7, 10, 12, 14, 17, 19, 21, 24, 26, 28]
-# End (exclusive) of each block in torchvision's `features` numbering (method.md section 3).
+# End (exclusive) of each block in torchvision's `features` numbering (docs/models.md, VGG16).
 TAPS = [("relu1_2", 4), ("relu2_2", 9), ("relu3_3", 16), ("relu4_3", 23), ("relu5_3", 30)]
 MEAN = [0.485, 0.456, 0.406]
 STD = [0.229, 0.224, 0.225]

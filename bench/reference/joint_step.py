@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """PyTorch-eager speed reference for Noctua's joint (TransNet + FeatNet) training step.
 
-One training step of the "joint" method (method.md sections 2-6), written in plain PyTorch
+One training step of the "joint" method (docs/models.md), written in plain PyTorch
 eager mode so that Noctua's C++ step (core/train/training_step.cc, StageTrainer) can be timed
 against it on the same card, with the same batch size and image size. It mirrors the C++
 step's networks, loss terms, weights and conventions; the dense soft matcher is the naive one
@@ -33,7 +33,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-# ---- Constants (Noctua's defaults: core/train/train_options.h, core/models/*, method.md) -----
+# ---- Constants (Noctua's defaults: core/train/train_options.h, core/models/*, docs/models.md) --
 
 CELL = 16                 # FeatNet keypoint cells (feature_ops.h kCellSize)
 DESCRIPTOR_CHANNELS = 960  # 64 + 128 + 256 + 512

@@ -5,6 +5,7 @@
 add_library(noctua_data
   image.cc
   image_codec.cc
+  image_header.cc
   utias_layout.cc
   pose_graph.cc
   samples.cc

@@ -1,5 +1,5 @@
 // The "data" config section: how pairs are drawn from a dataset (the paper's protocol), the
-// StereoSGBM parameters (the public code's, method.md section 1) and the loader's threading.
+// StereoSGBM parameters (the public code's: docs/data.md, Disparity) and the loader's threading.
 // Header-only so that core/config can hold the section without linking the data library.
 #ifndef NOCTUA_CORE_DATA_DATA_OPTIONS_H_
 #define NOCTUA_CORE_DATA_DATA_OPTIONS_H_
@@ -71,7 +71,7 @@ struct PairOptions {
   }
 };
 
-// OpenCV StereoSGBM on grey images; the public code's values (method.md section 1).
+// OpenCV StereoSGBM on grey images; the public code's values (docs/data.md, Disparity).
 struct SgbmOptions {
   int min_disparity = 0;
   int num_disparities = 48;

@@ -1,6 +1,6 @@
-// Stereo disparity with OpenCV StereoSGBM at the public code's parameters (method.md section 1),
-// a disk cache keyed by image content and parameters, and the comparison of a disparity map
-// against rendered ground-truth depth.
+// Stereo disparity with OpenCV StereoSGBM at the public code's parameters (docs/data.md,
+// Disparity), a disk cache keyed by image content and parameters, and the comparison of a
+// disparity map against rendered ground-truth depth.
 // Thread-safety: ComputeDisparity and CompareDisparity are reentrant. A DisparityCache may be
 // shared by threads (Get is const; concurrent writers of one entry both write the same bytes
 // through a temporary file and a rename).

@@ -1,5 +1,6 @@
-// The UTIAS VT&R dataset layout (UTIAS In-the-Dark, UTIAS Multiseason; method.md section 8),
-// read and written through one code path, for the real data and for rendered worlds alike.
+// The UTIAS VT&R dataset layout (UTIAS In-the-Dark, UTIAS Multiseason; docs/data.md, The
+// UTIAS layout), read and written through one code path, for the real data and for rendered
+// worlds alike.
 //
 //   <root>/calibration.json                      Noctua's calibration file (below); optional for
 //                                                the real data, which ships none

@@ -1,9 +1,9 @@
 // The classical stereo localization pipeline of the SURF, SIFT and ORB rows:
 //   1. keypoints and descriptors on the left image of the source and of the target pair;
-//   2. disparity of each pair (given by the caller, or cv::StereoSGBM at method.md's
-//      parameters), sampled at each keypoint by nearest neighbour; keypoints whose disparity is
-//      outside the camera's valid range are dropped, the others back-projected with
-//      StereoCamera::BackProject;
+//   2. disparity of each pair (given by the caller, or cv::StereoSGBM at the public
+//      parameters of docs/data.md, Disparity), sampled at each keypoint by nearest neighbour;
+//      keypoints whose disparity is outside the camera's valid range are dropped, the others
+//      back-projected with StereoCamera::BackProject;
 //   3. source-to-target matching with the ratio test (L2 for SURF and SIFT, Hamming for ORB;
 //      SURF additionally requires equal signs of the Laplacian);
 //   4. RANSAC (core/geometry/ransac.h) over the matched 3D points, unit weights.

@@ -1,6 +1,6 @@
 // Stereo disparity for the classical rows: cv::StereoSGBM with the public code's parameters
-// (method.md section 1). Used by LocalizeClassical when the caller passes no disparity of its own
-// (the data pipeline's disparities can be passed instead).
+// (docs/data.md, Disparity). Used by LocalizeClassical when the caller passes no disparity of
+// its own (the data pipeline's disparities can be passed instead).
 // Thread-safety: pure function (a StereoSGBM object per call).
 #ifndef NOCTUA_CORE_FEATURES_CLASSICAL_STEREO_H_
 #define NOCTUA_CORE_FEATURES_CLASSICAL_STEREO_H_

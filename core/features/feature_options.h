@@ -1,6 +1,7 @@
 // Options of the classical feature rows (SURF, SIFT, ORB), their stereo front end and the dense,
 // differentiable SURF responses of the TransNet + SURF loss. Defaults are OpenCV's SURF defaults
-// (scaled to grey images in [0, 1]), method.md sections 1 and 9, and docs/surf.md.
+// (scaled to grey images in [0, 1]: docs/surf.md, Detector), the public StereoSGBM parameters
+// (docs/data.md, Disparity), and docs/surf.md.
 //
 // Header-only on purpose (no OpenCV, no torch): the config tree includes it without linking the
 // feature libraries. Thread-safety: value types.
@@ -100,8 +101,8 @@ struct OrbOptions {
   }
 };
 
-// cv::StereoSGBM at the public code's parameters (method.md section 1), used by the classical
-// pipeline when the caller does not pass disparities of its own.
+// cv::StereoSGBM at the public code's parameters (docs/data.md, Disparity), used by the
+// classical pipeline when the caller does not pass disparities of its own.
 struct ClassicalSgbmOptions {
   int min_disparity = 0;
   int num_disparities = 48;  // a multiple of 16

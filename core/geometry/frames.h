@@ -46,8 +46,8 @@ class Transform {
 using RelativePose = Transform<TargetCamera, SourceCamera>;          // T_ts
 using VehicleRelativePose = Transform<TargetVehicle, SourceVehicle>;  // T_sv^-1 T_ts T_sv
 
-// The UTIAS In-the-Dark mounting (method.md section 1), row-major: about 1.5 m up, looking
-// forward and about 19 degrees down.
+// The UTIAS In-the-Dark mounting (docs/conventions.md, Frames and poses), row-major: about
+// 1.5 m up, looking forward and about 19 degrees down.
 inline constexpr double kInTheDarkTsvRowMajor[16] = {
     0.000796327, -1,           0,         0.119873,  //
     -0.330472,   -0.000263164, -0.943816, 1.49473,   //

@@ -1,9 +1,9 @@
-// Path-following errors of the paper (method.md section 7): for an estimated and a true
-// relative pose, both in the vehicle frame, xi = log(T_est_v^-1 T_gt_v); the longitudinal
-// error dx and lateral error dy are xi's x and y translation components (metres) and the yaw
-// error dtheta its z rotation component (degrees). Aggregates give root mean square, mean
-// absolute and median absolute values over the localized pairs of a set, inlier counts and
-// the success rate.
+// Path-following errors of the paper (docs/conventions.md, Frames and poses): for an estimated
+// and a true relative pose, both in the vehicle frame, xi = log(T_est_v^-1 T_gt_v); the
+// longitudinal error dx and lateral error dy are xi's x and y translation components (metres)
+// and the yaw error dtheta its z rotation component (degrees). Aggregates give root mean
+// square, mean absolute and median absolute values over the localized pairs of a set, inlier
+// counts and the success rate.
 // Thread-safety: PathErrorAccumulator is not thread-safe (one per thread, then Merge).
 #ifndef NOCTUA_CORE_GEOMETRY_PATH_ERRORS_H_
 #define NOCTUA_CORE_GEOMETRY_PATH_ERRORS_H_

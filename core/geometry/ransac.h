@@ -1,5 +1,5 @@
 // RANSAC over weighted 3D-3D correspondences: the inference-time outlier rejection of the
-// paper's pipeline (method.md section 5).
+// paper's pipeline (docs/geometry.md, RANSAC).
 //
 // Each iteration fits WeightedSvdPose to a random sample of `sample_size` correspondences
 // with positive weight and counts the correspondences that fit it. How a fit is measured is
@@ -44,8 +44,8 @@ StatusOr<InlierMetric> ParseInlierMetric(std::string_view s);
 std::string_view InlierMetricName(InlierMetric m);
 
 struct RansacOptions {
-  // Public defaults (method.md section 5): 15 iterations, 6 points, 4.0 m, early exit at 0.6
-  // (inlier_metric "euclidean").
+  // Public defaults (docs/geometry.md, RANSAC): 15 iterations, 6 points, 4.0 m, early exit
+  // at 0.6 (inlier_metric "euclidean").
   int iterations = 15;
   int sample_size = 6;
   std::string inlier_metric = "reprojection";  // InlierMetric

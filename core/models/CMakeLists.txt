@@ -1,5 +1,5 @@
-# core/models: the networks, blocks and losses of the learning pipeline (method.md sections
-# 2-7, docs/models.md).
+# core/models: the networks, blocks and losses of the learning pipeline (docs/models.md; the
+# paper, Sec. Methodology).
 #   noctua_models_base  torch-free: the "models" config section and the method registry
 #   noctua_models       torch: TransNet, VGG16 / loss network, FeatNet, matcher, losses,
 #                       colourspace baselines

@@ -43,7 +43,7 @@ namespace noctua {
 
 struct BlockMatchingOptions {
   int min_disparity = 0;
-  int num_disparities = 48;      // search range, as data.sgbm (method.md section 1)
+  int num_disparities = 48;      // search range, as data.sgbm (docs/data.md, Disparity)
   int block_size = 9;            // odd: the window of the SAD cost
   int pre_filter_cap = 31;       // Sobel-x clipped to +-cap (1..63), in grey levels
   double uniqueness_ratio = 15;  // percent, 0..100: best * 100 <= other * (100 - ratio)

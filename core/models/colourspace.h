@@ -1,6 +1,7 @@
-// The learned colourspace baselines of Clement et al. 2020 (method.md section 7): SumLog,
-// SumLog-E and MLP-E. Each maps both RGB images of a pair to one grey channel in [-1, 1]; the
-// result enters FeatNet as three equal channels in [0, 1] (GreyToFeatNetInput).
+// The learned colourspace baselines of Clement et al. 2020 (docs/models.md, Colourspace
+// baselines): SumLog, SumLog-E and MLP-E. Each maps both RGB images of a pair to one grey
+// channel in [-1, 1]; the result enters FeatNet as three equal channels in [0, 1]
+// (GreyToFeatNetInput).
 //
 //   SumLog    g = sum_c a_c log(clamp(I_c, 1e-3, 1)), a = a~ / ||a~||_1, a~ a learned
 //             3-vector, initialised U(-0.2, 0.2) from torch's global generator

@@ -1,4 +1,4 @@
-// FeatNet (method.md section 4): a U-Net with a VGG16 encoder (no batch norm) and two
+// FeatNet (docs/models.md, FeatNet): a U-Net with a VGG16 encoder (no batch norm) and two
 // decoders with batch norm, one for keypoint detector logits and one for scores, plus dense
 // 960-d descriptors from the encoder.
 //

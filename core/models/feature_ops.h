@@ -12,7 +12,7 @@
 
 namespace noctua {
 
-inline constexpr int64_t kCellSize = 16;  // FeatNet keypoint cells (method.md section 4)
+inline constexpr int64_t kCellSize = 16;  // FeatNet keypoint cells (docs/models.md, FeatNet)
 
 // detector (B, 1, H, W) logits, H and W multiples of `cell` -> (B, N, 2) keypoints, one per
 // non-overlapping cell x cell window, in row-major cell order (N = H W / cell^2): the

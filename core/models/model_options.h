@@ -1,4 +1,4 @@
-// The "models" config section: the choices method.md leaves open for the networks, blocks and
+// The "models" config section: the choices the paper leaves open for the networks, blocks and
 // losses of core/models (docs/models.md records each one and why). Torch-free, so the config
 // tree and command-line tools can include it.
 //
@@ -17,13 +17,13 @@
 
 namespace noctua {
 
-// How TransNet's last layer (no activation, method.md section 2) is brought into [0, 1].
+// How TransNet's last layer (no activation; docs/models.md, TransNet) is brought into [0, 1].
 enum class TransNetOutput {
   kSigmoid,  // squash: out = sigmoid(conv); gradients everywhere (default)
   kClamp,    // clamp to [0, 1]; zero gradient outside the range
 };
 
-// How FeatNet's score decoder output becomes a score in [0, 1] (method.md section 4).
+// How FeatNet's score decoder output becomes a score in [0, 1] (docs/models.md, FeatNet).
 enum class ScoreActivation {
   kSigmoid,       // public code (default)
   kImageSoftmax,  // softmax over all H W pixels divided by its maximum (the paper's wording)
@@ -65,7 +65,7 @@ enum class LossReduction {
   kSum,   // the paper's equations: sums of squared norms
 };
 
-// Where the keypoint loss measures a match's error (method.md section 6).
+// Where the keypoint loss measures a match's error (docs/models.md, Stereo, pose and losses).
 enum class KeypointLoss {
   // Pixels: |proj(T_ts p_s) - (u_t, v_t)|^2 in the target image (default). The soft match
   // (u_t, v_t) is what the matcher controls; the error in metres is dominated by stereo
@@ -87,7 +87,7 @@ enum class KeypointSupervision {
   kInliers,  // the ground-truth inliers only (the paper's keypoint loss)
 };
 
-// Ground-truth outlier rejection for training (method.md section 5).
+// Ground-truth outlier rejection for training (docs/models.md, Stereo, pose and losses).
 enum class OutlierCheck {
   kStereo,  // stereo reprojection error (u, v, d) in pixels: depth-aware (default)
   kPlanar,  // x-y error in the vehicle frame (public default, tolerance 3.0 m)
@@ -113,8 +113,9 @@ std::string_view KeypointSupervisionName(KeypointSupervision v);
 std::string_view OutlierCheckName(OutlierCheck v);
 
 struct Vgg16Options {
-  // A file written by tools/convert_vgg16.py. Empty: the fallback of method.md section 3
-  // (random loss network from `fallback_seed`, standard FeatNet encoder initialisation).
+  // A file written by tools/convert_vgg16.py. Empty: the fallback of docs/models.md, VGG16
+  // weights (random loss network from `fallback_seed`, standard FeatNet encoder
+  // initialisation).
   std::string weights;
   int64_t fallback_seed = 16;  // recorded in every results table that uses the fallback
   void VisitFields(FieldVisitor& v);

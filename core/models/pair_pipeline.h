@@ -1,5 +1,6 @@
 // From two FeatNet outputs to matches, 3D points, poses and the feature losses: the part of
-// a training step and of localization that follows the networks (method.md sections 5, 6).
+// a training step and of localization that follows the networks (docs/models.md, Dense soft
+// matcher and weights; Stereo, pose and losses).
 //
 //   MatchPair            soft matches of the source keypoints in the dense target, 3D points
 //                        of both ends from their own disparity, weights (0 where invalid)

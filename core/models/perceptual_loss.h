@@ -1,4 +1,4 @@
-// The fixed VGG16 loss network and the perceptual losses of TransNet (method.md section 3,
+// The fixed VGG16 loss network and the perceptual losses of TransNet (docs/models.md, VGG16;
 // paper eqs. content_loss, gram_matrix, style_loss).
 //
 //   phi_j(x)       VGG16 features at tap j of the ImageNet-normalised input x in [0, 1]

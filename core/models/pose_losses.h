@@ -1,5 +1,6 @@
 // Pose from weighted matches, ground-truth outlier rejection for training, and the keypoint
-// and pose losses (method.md sections 5 and 6; paper eqs. keypoint_loss, pose_loss).
+// and pose losses (docs/models.md, Stereo, pose and losses; paper eqs. keypoint_loss,
+// pose_loss).
 //
 // Ground-truth inliers: the source points are moved into the target frame by the true T_ts,
 // p_gt = T_ts p_s, and a match is an inlier when both its points are valid and

@@ -1,8 +1,9 @@
-// The dense soft matcher (method.md section 5, paper eq. kp_matching): every source keypoint
-// descriptor is compared (ZNCC) with the normalised dense descriptor of every target pixel;
-// a softmax with temperature tau over the M = H W target pixels weighs the pixel coordinates
-// into one soft arg-max match. The target descriptor and score at the match come from bilinear
-// sampling, and the match weight is w = 0.5 (ZNCC(d_s, d_t_hat) + 1) s_s s_t_hat.
+// The dense soft matcher (docs/models.md, Dense soft matcher and weights; paper eq.
+// kp_matching): every source keypoint descriptor is compared (ZNCC) with the normalised dense
+// descriptor of every target pixel; a softmax with temperature tau over the M = H W target
+// pixels weighs the pixel coordinates into one soft arg-max match. The target descriptor and
+// score at the match come from bilinear sampling, and the match weight is
+// w = 0.5 (ZNCC(d_s, d_t_hat) + 1) s_s s_t_hat.
 //
 // Memory: the full score matrix is B x N x H W (768 x 196,608 floats = 0.6 GB per pair at
 // 512 x 384, twice that with autograd). SoftArgmaxChunked never holds more than one

@@ -1,4 +1,4 @@
-// TransNet: the Johnson et al. image transformation network of method.md section 2, which
+// TransNet: the Johnson et al. image transformation network (docs/models.md, TransNet), which
 // turns a night (target) image into a day-like one.
 //
 //   conv1  reflect-pad 4, conv 3->32 k9 s1, instance norm (affine), ReLU

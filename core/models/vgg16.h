@@ -1,4 +1,4 @@
-// VGG16 `features` (no batch norm) with torchvision's layer numbering (method.md section 3):
+// VGG16 `features` (no batch norm) with torchvision's layer numbering (docs/models.md, VGG16):
 // the fixed loss network of TransNet and the FeatNet encoder are both this module.
 //
 //   block 1: [0:4)   conv 0, relu, conv 2, relu          -> relu1_2   (64 ch, 1/1)
@@ -11,8 +11,8 @@
 // "features.0.weight" exactly as in torchvision's state dict. pool5 (index 30) is not included.
 //
 // Weights come from a tensor file written by tools/convert_vgg16.py (names
-// "features.<index>.weight" / ".bias", float32, torchvision shapes). Without one, method.md
-// section 3's fallback applies: see ResolveVgg16Weights.
+// "features.<index>.weight" / ".bias", float32, torchvision shapes). Without one, the fallback
+// of docs/models.md (VGG16 weights) applies: see ResolveVgg16Weights.
 // Thread-safety: a module is not safe for concurrent forward passes that record gradients;
 // the free functions are pure unless they say otherwise.
 #ifndef NOCTUA_CORE_MODELS_VGG16_H_
@@ -71,10 +71,10 @@ TORCH_MODULE(Vgg16Features);
 // device.
 Status CopyVgg16Weights(const NamedTensors& weights, Vgg16FeaturesImpl* net);
 
-// Overwrites `net` with the fallback loss network of method.md section 3: Kaiming-normal
-// (fan_in, ReLU) weights drawn in index order from a CPU generator seeded with `seed`, zero
-// biases. fan_in keeps activations near unit scale through the 10 convolutions, so random
-// features carry texture statistics at every tap. Deterministic for a seed.
+// Overwrites `net` with the fallback loss network of docs/models.md, VGG16 weights:
+// Kaiming-normal (fan_in, ReLU) weights drawn in index order from a CPU generator seeded with
+// `seed`, zero biases. fan_in keeps activations near unit scale through the 10 convolutions, so
+// random features carry texture statistics at every tap. Deterministic for a seed.
 void InitVgg16Random(Vgg16FeaturesImpl* net, uint64_t seed);
 
 // torchvision's standard VGG initialisation (Kaiming-normal fan_out, zero biases) from a CPU

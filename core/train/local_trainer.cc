@@ -142,7 +142,7 @@ StatusOr<std::string> TrainLocal(Method method, const NoctuaConfig& config_in,
                                             static_cast<uint64_t>(config.train.seed)));
   if (!bundle.vgg.from_file) {
     spdlog::warn("no VGG16 ImageNet weights (models.vgg.weights): using the fallback of "
-                 "method.md section 3, {}", bundle.vgg.Describe());
+                 "docs/models.md, VGG16, {}", bundle.vgg.Describe());
   }
   if (!opt.pretrained_featnet.empty()) {
     NOCTUA_RETURN_IF_ERROR(LoadPretrainedFeatNet(opt.pretrained_featnet, &bundle));

@@ -1,6 +1,7 @@
 // The "train" config section: loss weights, optimiser and schedule. Defaults are the
 // paper's values (what-to-learn.tex, Training and Inference) and, where the paper is silent,
-// the public FeatNet code's (method.md sections 5 and 6).
+// the public FeatNet code's (docs/training.md, What a training step does; docs/models.md,
+// Stereo, pose and losses).
 #ifndef NOCTUA_CORE_TRAIN_TRAIN_OPTIONS_H_
 #define NOCTUA_CORE_TRAIN_TRAIN_OPTIONS_H_
 

@@ -1,6 +1,6 @@
 // One training stage of one method: which parameters an Adam optimiser moves, the loss terms
-// of the stage (style, content, dense SURF, keypoint, pose: method.md sections 3, 6, 7 and the
-// paper's eq. total_loss), forward + backward on a batch, gradient clipping and the step.
+// of the stage (style, content, dense SURF, keypoint, pose: docs/models.md, docs/surf.md and
+// the paper's eq. total_loss), forward + backward on a batch, gradient clipping and the step.
 //
 // The split ForwardBackward / Step lets data-parallel workers all-reduce gradients between
 // the two, and lets a worker accumulate several micro-batches into one update.

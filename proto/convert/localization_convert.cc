@@ -12,72 +12,7 @@
 namespace noctua {
 namespace {
 
-uint32_t BigEndian32(const unsigned char* p) {
-  return (uint32_t{p[0]} << 24) | (uint32_t{p[1]} << 16) | (uint32_t{p[2]} << 8) | uint32_t{p[3]};
-}
-int BigEndian16(const unsigned char* p) { return (p[0] << 8) | p[1]; }
-
 std::string Mib(int64_t bytes) { return fmt::format("{:.1f} MiB", bytes / 1048576.0); }
-
-StatusOr<ImageHeaderSize> PeekPngSize(std::string_view bytes, std::string_view field) {
-  // Signature (8), IHDR length (4), "IHDR" (4), width (4), height (4).
-  if (bytes.size() < 24) {
-    return InvalidArgumentError(fmt::format("{}: corrupt PNG: truncated header ({} bytes)", field,
-                                            bytes.size()));
-  }
-  const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
-  if (std::memcmp(p + 12, "IHDR", 4) != 0) {
-    return InvalidArgumentError(fmt::format("{}: corrupt PNG: first chunk is not IHDR", field));
-  }
-  const uint32_t w = BigEndian32(p + 16), h = BigEndian32(p + 20);
-  // PNG limits both to 2^31 - 1; anything above our int range is refused as too large later.
-  ImageHeaderSize size;
-  size.width = w > 0x7fffffffu ? 0x7fffffff : static_cast<int>(w);
-  size.height = h > 0x7fffffffu ? 0x7fffffff : static_cast<int>(h);
-  return size;
-}
-
-StatusOr<ImageHeaderSize> PeekJpegSize(std::string_view bytes, std::string_view field) {
-  const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
-  const size_t n = bytes.size();
-  size_t i = 2;  // after SOI
-  while (i < n) {
-    if (p[i] != 0xFF) {
-      return InvalidArgumentError(
-          fmt::format("{}: corrupt JPEG: expected a marker at offset {}", field, i));
-    }
-    while (i < n && p[i] == 0xFF) ++i;  // fill bytes
-    if (i >= n) break;
-    const unsigned char marker = p[i++];
-    // Markers without a length: TEM, RSTn, SOI. EOI before a frame header: no image.
-    if (marker == 0x01 || (marker >= 0xD0 && marker <= 0xD8)) continue;
-    if (marker == 0xD9) break;
-    if (i + 2 > n) break;
-    const int length = BigEndian16(p + i);
-    if (length < 2) {
-      return InvalidArgumentError(
-          fmt::format("{}: corrupt JPEG: segment length {} at offset {}", field, length, i));
-    }
-    const bool sof = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 &&
-                     marker != 0xCC;
-    if (sof) {
-      // length (2), precision (1), height (2), width (2).
-      if (length < 7 || i + 7 > n) break;
-      ImageHeaderSize size;
-      size.height = BigEndian16(p + i + 3);
-      size.width = BigEndian16(p + i + 5);
-      if (size.height == 0) {
-        // The height would come later in a DNL segment, which libjpeg does not support.
-        return InvalidArgumentError(
-            fmt::format("{}: unsupported JPEG: frame header without a height (DNL)", field));
-      }
-      return size;
-    }
-    i += static_cast<size_t>(length);
-  }
-  return InvalidArgumentError(
-      fmt::format("{}: corrupt JPEG: no frame header (truncated or not an image)", field));
-}
 
 Status CheckDimensions(int width, int height, const LocalizationLimits& limits,
                        std::string_view field) {
@@ -108,16 +43,11 @@ StatusOr<Image> DecodeEncoded(std::string_view bytes, const LocalizationLimits& 
     return InvalidArgumentError(fmt::format("{}: {} bytes exceed the limit of {} per image", field,
                                             bytes.size(), Mib(limits.max_image_bytes)));
   }
-  StatusOr<ImageFormat> format = DetectImageFormat(bytes);
-  if (!format.ok() || *format == ImageFormat::kPfm) {
-    return InvalidArgumentError(fmt::format("{}: not a PNG or JPEG image", field));
-  }
-  StatusOr<ImageHeaderSize> size = *format == ImageFormat::kPng ? PeekPngSize(bytes, field)
-                                                                : PeekJpegSize(bytes, field);
-  if (!size.ok()) return size.status();
-  NOCTUA_RETURN_IF_ERROR(CheckDimensions(size->width, size->height, limits, field));
+  NOCTUA_ASSIGN_OR_RETURN(const ImageHeaderSize size, PeekImageSize(bytes, field));
+  NOCTUA_RETURN_IF_ERROR(CheckDimensions(size.width, size.height, limits, field));
   StatusOr<Image> image = DecodeImage(bytes);
-  const char* kind = *format == ImageFormat::kPng ? "PNG" : "JPEG";
+  // PeekImageSize accepted it: PNG or JPEG.
+  const char* kind = DetectImageFormat(bytes).value() == ImageFormat::kPng ? "PNG" : "JPEG";
   if (!image.ok()) {
     const Status& s = image.status();
     if (s.code() == StatusCode::kUnimplemented) {
@@ -125,9 +55,9 @@ StatusOr<Image> DecodeEncoded(std::string_view bytes, const LocalizationLimits& 
     }
     return InvalidArgumentError(fmt::format("{}: corrupt {}: {}", field, kind, s.message()));
   }
-  if (image->width() != size->width || image->height() != size->height) {
+  if (image->width() != size.width || image->height() != size.height) {
     return InvalidArgumentError(fmt::format("{}: corrupt {}: header says {} x {}, decoded {} x {}",
-                                            field, kind, size->width, size->height,
+                                            field, kind, size.width, size.height,
                                             image->width(), image->height()));
   }
   return image;
@@ -195,11 +125,11 @@ Status LocalizationLimits::Validate() const {
 int64_t LocalizationLimits::MaxMessageBytes() const { return 4 * max_image_bytes + (1 << 20); }
 
 StatusOr<ImageHeaderSize> PeekImageSize(std::string_view bytes, std::string_view field) {
-  StatusOr<ImageFormat> format = DetectImageFormat(bytes);
-  if (!format.ok() || *format == ImageFormat::kPfm) {
-    return InvalidArgumentError(fmt::format("{}: not a PNG or JPEG image", field));
+  StatusOr<ImageHeaderSize> size = PeekImageSize(bytes);
+  if (!size.ok()) {
+    return InvalidArgumentError(fmt::format("{}: {}", field, size.status().message()));
   }
-  return *format == ImageFormat::kPng ? PeekPngSize(bytes, field) : PeekJpegSize(bytes, field);
+  return size;
 }
 
 StatusOr<Image> DecodeImageProto(const v1::Image& msg, const LocalizationLimits& limits,

@@ -17,6 +17,7 @@
 #include <string_view>
 
 #include "core/data/image.h"
+#include "core/data/image_header.h"
 #include "core/geometry/frames.h"
 #include "core/geometry/ransac.h"
 #include "core/localize/localizer.h"
@@ -41,12 +42,8 @@ struct LocalizationLimits {
   int64_t MaxMessageBytes() const;
 };
 
-// Width and height read from a PNG (IHDR) or JPEG (first SOFn) header without decoding.
-// INVALID_ARGUMENT "<field>: ..." for data that is neither, or a header that is cut short.
-struct ImageHeaderSize {
-  int width = 0;
-  int height = 0;
-};
+// core/data/image_header.h's PeekImageSize with the request field named in its errors:
+// INVALID_ARGUMENT "<field>: ...".
 StatusOr<ImageHeaderSize> PeekImageSize(std::string_view bytes, std::string_view field);
 
 // One image of a request: size checks, then decoding (encoded) or copying (raw). 8-bit grey

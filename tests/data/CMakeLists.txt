@@ -2,6 +2,7 @@ noctua_add_test(data_test
   SOURCES
     test_dataset.cc
     image_codec_test.cc
+    image_header_test.cc
     utias_layout_test.cc
     samples_test.cc
     disparity_test.cc

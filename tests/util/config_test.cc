@@ -20,7 +20,8 @@ TEST(ConfigTest, DefaultsAreThePapersValues) {
   EXPECT_EQ(c.train.weights.keypoint, 2.0);
   EXPECT_EQ(c.train.learning_rate, 1e-5);
   EXPECT_EQ(c.train.epochs, 100);
-  // method.md sections 1 and 5.
+  // docs/data.md, calibration.json; docs/conventions.md, Cameras and images (depth range);
+  // docs/geometry.md, RANSAC (public defaults).
   EXPECT_EQ(c.camera.calibration.fu, 387.777);
   EXPECT_EQ(c.camera.calibration.cu, 257.446);
   EXPECT_EQ(c.camera.calibration.baseline, 0.239965);

@@ -1,7 +1,7 @@
 // How hard the rendered nights are, measured with a plain classical pipeline (the issue's
 // acceptance test for the world): for pairs (teach keyframe = source, repeat keyframe =
 // target) linked in the pose graph, OpenCV SIFT on the left images, ratio-test matching,
-// StereoSGBM disparity at the public parameters (method.md section 1) for 3D points at the
+// StereoSGBM disparity at the public parameters (docs/data.md, Disparity) for 3D points at the
 // keypoints (nearest-neighbour lookup), RANSAC + SVD (core/geometry/ransac.h), and the
 // path-following errors of core/geometry/path_errors.h (success: within 0.25 m and 2 deg).
 // Thread-safety: RunClassicalCheck uses its own threads; call it from one thread.
@@ -24,7 +24,7 @@ struct ClassicalCheckOptions {
   int sift_features = 2000;    // SIFT keypoints per image (0: all)
   double ratio = 0.8;          // Lowe's ratio test
   RansacOptions ransac;        // the project's defaults unless set
-  SgbmOptions sgbm;            // method.md's parameters
+  SgbmOptions sgbm;            // the public parameters (docs/data.md, Disparity)
   SuccessCriterion criterion;  // 0.25 m, 2 deg
   int threads = 0;             // 0: hardware concurrency
 };
