@@ -111,16 +111,18 @@ class XFeatSparseFeatures final : public SparseFeatures {
       g.height = f.image_height;
       return g;
     };
-    NOCTUA_ASSIGN_OR_RETURN(
-        const LightGlueMatches m,
-        glue_->net.Match(features(source), features(target), glue_->params));
-    std::vector<FeatureMatch> out;
-    out.reserve(m.pairs.size());
-    for (size_t k = 0; k < m.pairs.size(); ++k) {
-      // FeatureMatch holds a distance: 1 - the match probability keeps "smaller is better".
-      out.push_back({m.pairs[k].first, m.pairs[k].second, 1.0 - m.scores[k]});
-    }
-    return out;
+    return CatchTorchErrors("xfeat-lighterglue", [&]() -> StatusOr<std::vector<FeatureMatch>> {
+      NOCTUA_ASSIGN_OR_RETURN(
+          const LightGlueMatches m,
+          glue_->net.Match(features(source), features(target), glue_->params));
+      std::vector<FeatureMatch> out;
+      out.reserve(m.pairs.size());
+      for (size_t k = 0; k < m.pairs.size(); ++k) {
+        // FeatureMatch holds a distance: 1 - the match probability keeps "smaller is better".
+        out.push_back({m.pairs[k].first, m.pairs[k].second, 1.0 - m.scores[k]});
+      }
+      return out;
+    });
   }
 
   XFeat net_;
