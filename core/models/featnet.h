@@ -1,6 +1,7 @@
 // FeatNet (docs/models.md, FeatNet): a U-Net with a VGG16 encoder (no batch norm) and two
-// decoders with batch norm, one for keypoint detector logits and one for scores, plus dense
-// 960-d descriptors from the encoder.
+// normalised decoders (instance norm by default, the paper's batch norm as an option), one
+// for keypoint detector logits and one for scores, plus dense 960-d descriptors from the
+// encoder.
 //
 //   encoder  e1 relu1_2 (64, 1/1), e2 relu2_2 (128, 1/2), e3 relu3_3 (256, 1/4),
 //            e4 relu4_3 (512, 1/8), e5 relu5_3 (512, 1/16): Vgg16Features, registered as

@@ -40,7 +40,8 @@ struct TrainOptions {
   // On four CPU pairs the joint model localized 4 of 4 after 200 + 20 steps, against 1 of 4
   // after 20 and 3 of 4 after 60 from the random start (docs/training.md, "Learning").
   int transnet_warmup_steps = 200;
-  double outlier_tolerance = 3.0; // training outlier rejection: planar vehicle-frame error (m)
+  // Training outlier rejection, in models.outlier_check's unit (stereo, the default: pixels).
+  double outlier_tolerance = 3.0;
   int min_inliers = 6;            // fewer ground-truth inliers: the pair is skipped
   // models.keypoint_supervision "visible": a true correspondence counts as unoccluded where
   // the target's disparity there is within this many pixels of the true point's.
