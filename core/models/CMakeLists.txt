@@ -33,6 +33,7 @@ if(NOCTUA_WITH_TORCH)
     colourspace.cc
     pair_pipeline.cc
     block_matching.cc
+    pretrained_weights.cc
     xfeat.cc
     lightglue.cc)
   target_link_libraries(noctua_models

@@ -2,12 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 
 #include <ATen/ATen.h>
 #include <c10/core/GradMode.h>
 #include <fmt/format.h>
 
+#include "core/models/pretrained_weights.h"
 #include "core/models/tensor_checks.h"
 #include "core/util/files.h"
 
@@ -16,18 +16,13 @@ namespace {
 
 constexpr double kLayerNormEps = 1e-5;  // nn.LayerNorm's default
 
-struct Shape {
-  std::string name;
-  std::vector<int64_t> sizes;
-};
-
-void AddLinear(std::vector<Shape>* s, const std::string& prefix, int64_t out, int64_t in) {
+void AddLinear(std::vector<ExpectedTensor>* s, const std::string& prefix, int64_t out, int64_t in) {
   s->push_back({prefix + ".weight", {out, in}});
   s->push_back({prefix + ".bias", {out}});
 }
 
 // The MLP after each attention: Linear(2D, 2D), LayerNorm(2D), GELU, Linear(2D, D).
-void AddMlp(std::vector<Shape>* s, const std::string& prefix, int64_t d) {
+void AddMlp(std::vector<ExpectedTensor>* s, const std::string& prefix, int64_t d) {
   AddLinear(s, prefix + ".ffn.0", 2 * d, 2 * d);
   s->push_back({prefix + ".ffn.1.weight", {2 * d}});
   s->push_back({prefix + ".ffn.1.bias", {2 * d}});
@@ -35,9 +30,9 @@ void AddMlp(std::vector<Shape>* s, const std::string& prefix, int64_t d) {
 }
 
 // Every tensor a network of this architecture reads, with its shape.
-std::vector<Shape> ExpectedShapes(const LightGlueArchitecture& a, bool input_proj) {
+std::vector<ExpectedTensor> ExpectedShapes(const LightGlueArchitecture& a, bool input_proj) {
   const int64_t d = a.descriptor_dim;
-  std::vector<Shape> s;
+  std::vector<ExpectedTensor> s;
   if (input_proj) AddLinear(&s, "input_proj", d, a.input_dim);
   s.push_back({"posenc.Wr.weight", {d / a.num_heads / 2, 2}});
   for (int i = 0; i < a.num_layers; ++i) {
@@ -123,10 +118,7 @@ at::Tensor MergeHeads(const at::Tensor& x) {
 }  // namespace
 
 std::string DefaultLighterGlueWeightsPath() {
-  const char* dir = std::getenv("NOCTUA_WEIGHTS_DIR");
-  if (dir != nullptr && *dir != '\0') return std::string(dir) + "/xfeat_lighterglue.ntf";
-  const char* home = std::getenv("HOME");
-  return std::string(home != nullptr ? home : "") + "/.cache/noctua/weights/xfeat_lighterglue.ntf";
+  return PretrainedWeightsPath("xfeat_lighterglue.ntf");
 }
 
 StatusOr<LightGlue> LightGlue::Load(const std::string& path, c10::Device device) {
@@ -144,24 +136,10 @@ StatusOr<LightGlue> LightGlue::Load(const std::string& path, c10::Device device)
 StatusOr<LightGlue> LightGlue::FromTensors(const NamedTensors& tensors, c10::Device device) {
   NOCTUA_ASSIGN_OR_RETURN(const auto inferred, InferArchitecture(tensors));
   const LightGlueArchitecture arch = inferred.first;
-  NamedTensors weights;
-  for (const Shape& s : ExpectedShapes(arch, /*input_proj=*/inferred.second)) {
-    const at::Tensor* t = FindTensor(tensors, s.name);
-    if (t == nullptr) {
-      return InvalidArgumentError(fmt::format("LightGlue weights: tensor '{}' is missing", s.name));
-    }
-    if (!t->sizes().equals(s.sizes) || t->scalar_type() != at::kFloat) {
-      return InvalidArgumentError(
-          fmt::format("LightGlue weights: tensor '{}' has shape {} ({}), expected [{}] float32",
-                      s.name, ShapeString(*t), c10::toString(t->scalar_type()),
-                      fmt::join(s.sizes, ", ")));
-    }
-    if (!at::isfinite(*t).all().item<bool>()) {
-      return InvalidArgumentError(
-          fmt::format("LightGlue weights: tensor '{}' is not finite", s.name));
-    }
-    weights.emplace_back(s.name, *t);
-  }
+  NOCTUA_ASSIGN_OR_RETURN(
+      NamedTensors weights,
+      TakeExpectedTensors(tensors, ExpectedShapes(arch, /*input_proj=*/inferred.second),
+                          "LightGlue"));
   return CatchTorchErrors("LightGlue weights", [&]() -> StatusOr<LightGlue> {
     for (auto& [name, t] : weights) t = t.to(device);
     return LightGlue(std::move(weights), arch, device);

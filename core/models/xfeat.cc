@@ -1,12 +1,12 @@
 #include "core/models/xfeat.h"
 
 #include <algorithm>
-#include <cstdlib>
 
 #include <ATen/ATen.h>
 #include <c10/core/GradMode.h>
 #include <fmt/format.h>
 
+#include "core/models/pretrained_weights.h"
 #include "core/models/tensor_checks.h"
 #include "core/util/files.h"
 
@@ -18,13 +18,8 @@ constexpr double kNormEps = 1e-5;
 // grid_sampler's enums: interpolation bilinear 0, nearest 1, bicubic 2; padding zeros 0.
 constexpr int64_t kBilinear = 0, kNearest = 1, kBicubic = 2, kZeros = 0;
 
-struct Shape {
-  std::string name;
-  std::vector<int64_t> sizes;
-};
-
 // One BasicLayer's tensors (conv weight and BatchNorm's running statistics).
-void AddBasic(std::vector<Shape>* s, const std::string& prefix, int64_t out, int64_t in,
+void AddBasic(std::vector<ExpectedTensor>* s, const std::string& prefix, int64_t out, int64_t in,
               int64_t k) {
   s->push_back({prefix + ".layer.0.weight", {out, in, k, k}});
   s->push_back({prefix + ".layer.1.running_mean", {out}});
@@ -33,9 +28,9 @@ void AddBasic(std::vector<Shape>* s, const std::string& prefix, int64_t out, int
 
 // Every tensor the sparse pipeline reads, with its shape (docs/notes/xfeat-port.md section 7;
 // the fine matcher of XFeat* is not used).
-const std::vector<Shape>& ExpectedShapes() {
-  static const std::vector<Shape>* shapes = [] {
-    auto* s = new std::vector<Shape>;
+const std::vector<ExpectedTensor>& ExpectedShapes() {
+  static const std::vector<ExpectedTensor>* shapes = [] {
+    auto* s = new std::vector<ExpectedTensor>;
     const struct {
       const char* prefix;
       int64_t out, in, k;
@@ -87,12 +82,7 @@ at::Tensor L2Normalize(const at::Tensor& x, int64_t dim) {
 
 }  // namespace
 
-std::string DefaultXFeatWeightsPath() {
-  const char* dir = std::getenv("NOCTUA_WEIGHTS_DIR");
-  if (dir != nullptr && *dir != '\0') return std::string(dir) + "/xfeat.ntf";
-  const char* home = std::getenv("HOME");
-  return std::string(home != nullptr ? home : "") + "/.cache/noctua/weights/xfeat.ntf";
-}
+std::string DefaultXFeatWeightsPath() { return PretrainedWeightsPath("xfeat.ntf"); }
 
 StatusOr<XFeat> XFeat::Load(const std::string& path, c10::Device device) {
   if (!PathExists(path)) {
@@ -106,23 +96,8 @@ StatusOr<XFeat> XFeat::Load(const std::string& path, c10::Device device) {
 }
 
 StatusOr<XFeat> XFeat::FromTensors(const NamedTensors& tensors, c10::Device device) {
-  std::vector<std::pair<std::string, at::Tensor>> weights;
-  for (const Shape& s : ExpectedShapes()) {
-    const at::Tensor* t = FindTensor(tensors, s.name);
-    if (t == nullptr) {
-      return InvalidArgumentError(fmt::format("XFeat weights: tensor '{}' is missing", s.name));
-    }
-    if (!t->sizes().equals(s.sizes) || t->scalar_type() != at::kFloat) {
-      return InvalidArgumentError(
-          fmt::format("XFeat weights: tensor '{}' has shape {} ({}), expected [{}] float32",
-                      s.name, ShapeString(*t), c10::toString(t->scalar_type()),
-                      fmt::join(s.sizes, ", ")));
-    }
-    if (!at::isfinite(*t).all().item<bool>()) {
-      return InvalidArgumentError(fmt::format("XFeat weights: tensor '{}' is not finite", s.name));
-    }
-    weights.emplace_back(s.name, *t);
-  }
+  NOCTUA_ASSIGN_OR_RETURN(NamedTensors weights,
+                          TakeExpectedTensors(tensors, ExpectedShapes(), "XFeat"));
   return CatchTorchErrors("XFeat weights", [&]() -> StatusOr<XFeat> {
     for (auto& [name, t] : weights) t = t.to(device);
     return XFeat(std::move(weights), device);
