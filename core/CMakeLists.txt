@@ -28,7 +28,8 @@ noctua_sanitizer_optimize(noctua_geometry)
 add_library(noctua_config
   config/config.cc
   config/command_line.cc
-  train/train_options.cc)
+  train/train_options.cc
+  train/sharding.cc)
 target_link_libraries(noctua_config PUBLIC noctua_geometry noctua_util CLI11::CLI11)
 noctua_target_warnings(noctua_config)
 

@@ -10,6 +10,7 @@ if(NOCTUA_WITH_TORCH)
     toy_regression.cc
     model_registry.cc
     default_models.cc
+    training_seams.cc
     worker.cc)
   target_link_libraries(noctua_worker
     PUBLIC noctua_checkpoint noctua_train noctua_config noctua_rpc noctua_proto

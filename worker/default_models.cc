@@ -20,7 +20,9 @@ StatusOr<std::unique_ptr<DataParallelModel>> MakeMethodModel(Method method,
     return InvalidArgumentError("spec.data_path: the dataset directory is required for " +
                                 c.model);
   }
-  return CreatePairTrainingModel(method, *c.config, options);
+  NOCTUA_ASSIGN_OR_RETURN(std::unique_ptr<PairTrainingModel> model,
+                          CreatePairTrainingModel(method, *c.config, options));
+  return std::unique_ptr<DataParallelModel>(std::move(model));
 }
 
 }  // namespace

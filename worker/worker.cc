@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <condition_variable>
+#include <functional>
 #include <mutex>
 #include <optional>
 #include <thread>
@@ -15,7 +16,7 @@
 
 #include "core/util/files.h"
 #include "rpc/file_crc.h"
-#include "worker/grad_reducer.h"
+#include "worker/training_seams.h"
 #include "worker/rpc_store.h"
 
 namespace noctua {
@@ -309,143 +310,124 @@ Worker::RoundResult Worker::RunRound(const v1::JoinResponse& a) {
   return result;
 }
 
+namespace {
+
+// Rank 0 saves and commits; the other ranks' sink does nothing.
+class CommitSink final : public CheckpointSink {
+ public:
+  using SaveFn = std::function<StatusOr<bool>(const CheckpointPoint&, bool)>;
+  explicit CommitSink(SaveFn save) : save_(std::move(save)) {}
+  StatusOr<bool> Save(DataParallelModel&, const CheckpointPoint& at, bool final) override {
+    return save_ ? save_(at, final) : false;
+  }
+
+ private:
+  SaveFn save_;
+};
+
+}  // namespace
+
 Worker::RoundResult Worker::Train(const v1::JoinResponse& a, const v1::WorkerScope& scope,
                                   const NoctuaConfig& config, CommGroup* group) {
+  using End = TrainingLoopResult::End;
   const Ms timeout = MsOf(a.spec().collective_timeout_s());
   const auto abandon = [this] { return Abandon(); };
-  const auto failed = [&](const Status& s) {
-    return RoundResult{RoundResult::kFailed, Abandon() ? heartbeat_.AbandonReason() : s.ToString(), s};
-  };
-  const auto fatal = [](const Status& s) { return RoundResult{RoundResult::kFatal, s.ToString(), s}; };
-
   const std::vector<at::Tensor> params = model_->parameters();
-  const std::vector<at::Tensor> buffers = model_->buffers();
-  {
-    std::vector<at::Tensor> all = params;
-    all.insert(all.end(), buffers.begin(), buffers.end());
-    if (Status s = BroadcastFromRank0(all, group, abandon, timeout); !s.ok()) return failed(s);
-  }
-  std::unique_ptr<GradReducer> reducer;
-  const std::vector<std::string> names = model_->LossNames();
   const at::Device device = params.empty() ? at::Device(at::kCPU) : params.front().device();
 
   const int64_t spe = a.steps_per_epoch();
-  const int64_t epochs = config.train.epochs;
-  const int64_t total = epochs * spe;
+  const int64_t total = config.train.epochs * spe;
   const bool fresh = a.restore().path().empty();
-  int64_t epoch = fresh ? 0 : a.restore().epoch();
-  int64_t global_step = fresh ? 0 : a.restore().global_step();
-  const int64_t micro = a.spec().micro_batch_size();
-  const int64_t every = a.spec().checkpoint_every_steps();
+  TrainingLoopOptions lo;
+  lo.epochs = config.train.epochs;
+  lo.steps_per_epoch = spe;
+  lo.start_epoch = fresh ? 0 : a.restore().epoch();
+  lo.start_global_step = fresh ? 0 : a.restore().global_step();
+  lo.checkpoint_every = a.spec().checkpoint_every_steps();
+  lo.interrupted = [this] { return stop_.load() || Abandon(); };
+  lo.on_micro_batch = [&](int64_t epoch, const PlannedStep& step, int64_t global_step, int micro) {
+    LogMicroBatch(a, epoch, step.step_in_epoch, global_step, micro, step.global_count,
+                  step.micro_batches[static_cast<size_t>(micro)]);
+  };
+  lo.on_step = [&](const StepRecord& r) -> Status {
+    heartbeat_.SetStep(r.global_step);
+    if (a.rank() != 0) return Status::Ok();
+    v1::ProgressReport report;
+    *report.mutable_scope() = scope;
+    report.set_epoch(r.epoch);
+    report.set_step_in_epoch(r.step_in_epoch);
+    report.set_global_step(r.global_step);
+    for (const auto& [name, value] : r.values) (*report.mutable_losses())[name] = value;
+    report.set_pairs(r.pairs);
+    report.set_step_seconds(r.step_seconds);
+    reporter_->Post(std::move(report));
+    return Status::Ok();
+  };
 
-  for (; epoch < epochs; ++epoch) {
-    if (Status s = model_->BeginEpoch(epoch); !s.ok()) return fatal(s);
-    // Laid out per epoch: a new stage may train other parameters.
-    reducer.reset();
-    reducer = std::make_unique<GradReducer>(model_->parameters(), group,
-                                            static_cast<int64_t>(options_.bucket_mb * (1 << 20)),
-                                            options_.overlap);
-    v1::GetAssignmentRequest areq;
-    *areq.mutable_scope() = scope;
-    areq.set_epoch(epoch);
-    StatusOr<v1::Assignment> assignment = client_.GetAssignment(areq, abandon);
-    if (!assignment.ok()) return failed(assignment.status());
-    for (const v1::StepShard& shard : assignment->steps()) {
-      if (stop_) return {RoundResult::kStopped, "stop requested", Status::Ok()};
-      if (Abandon()) return {RoundResult::kFailed, heartbeat_.AbandonReason(), AbortedError("round ended")};
-      const auto t0 = std::chrono::steady_clock::now();
-      model_->ZeroGrad();
-      const std::vector<int64_t> ids(shard.sample_ids().begin(), shard.sample_ids().end());
-      const int64_t n = static_cast<int64_t>(ids.size());
-      const int64_t count = shard.global_count();
-      const int64_t m = micro > 0 ? micro : std::max<int64_t>(n, 1);
-      const int64_t micro_batches = (n + m - 1) / m;
-      std::vector<double> weighted(names.size(), 0.0);
-      for (int64_t k = 0; k < micro_batches; ++k) {
-        const std::vector<int64_t> part(ids.begin() + k * m, ids.begin() + std::min(n, (k + 1) * m));
-        LogMicroBatch(a, epoch, shard.step(), global_step + 1, static_cast<int>(k), count, part);
-        if (k + 1 == micro_batches) reducer->ArmFinalBackward();
-        const double w = static_cast<double>(part.size()) / static_cast<double>(count);
-        StatusOr<std::map<std::string, double>> losses = model_->ForwardBackward(part, w);
-        if (!losses.ok()) return fatal(losses.status());
-        for (size_t i = 0; i < names.size(); ++i) {
-          auto it = losses->find(names[i]);
-          if (it == losses->end()) {
-            return fatal(InternalError("the model returned no loss named '" + names[i] + "'"));
-          }
-          weighted[i] += w * it->second;
-        }
+  AssignmentStepPlan plan(&client_, scope, a.spec().micro_batch_size(), abandon);
+  GroupCollective collective(group, device, static_cast<int64_t>(options_.bucket_mb * (1 << 20)),
+                             options_.overlap, abandon, timeout);
+  CommitSink::SaveFn commit;
+  if (a.rank() == 0) {
+    commit = [&](const CheckpointPoint& at, bool final) -> StatusOr<bool> {
+      StatusOr<bool> round_ended =
+          SaveAndCommit(a, scope, at.epoch, at.step_in_epoch, at.global_step, final);
+      if (!round_ended.ok() && final) {
+        // The commit may have landed and only its answer got lost (a retry then finds the
+        // job already finished): ask.
+        v1::HeartbeatRequest hb;
+        *hb.mutable_scope() = scope;
+        StatusOr<v1::HeartbeatResponse> r = client_.Heartbeat(hb, Ms(5000));
+        if (r.ok() && r->job_state() == v1::JOB_SUCCEEDED) return false;
       }
-      if (Status s = reducer->Finish(abandon, timeout); !s.ok()) return failed(s);
-      at::Tensor loss_sum = at::tensor(weighted, at::TensorOptions().dtype(at::kDouble)).to(device);
-      if (Status s = WaitForWork(group->AllReduceSum(loss_sum), abandon, timeout); !s.ok()) {
-        return failed(s);
-      }
-      if (Status s = model_->OptimizerStep(); !s.ok()) return fatal(s);
-      // Buffers (batch-norm statistics) each rank updated from its own micro-batches: rank
-      // 0's win, as in DDP, so that parameters and buffers agree after every step.
-      if (!buffers.empty()) {
-        if (Status s = BroadcastFromRank0(buffers, group, abandon, timeout); !s.ok()) return failed(s);
-      }
-      ++global_step;
-      const int64_t done_in_epoch = shard.step() + 1;
-      heartbeat_.SetStep(global_step);
-      if (a.rank() != 0) continue;
-
-      v1::ProgressReport report;
-      *report.mutable_scope() = scope;
-      report.set_epoch(epoch);
-      report.set_step_in_epoch(done_in_epoch);
-      report.set_global_step(global_step);
-      const at::Tensor cpu_losses = loss_sum.cpu();
-      for (size_t i = 0; i < names.size(); ++i) {
-        (*report.mutable_losses())[names[i]] = cpu_losses[static_cast<int64_t>(i)].item<double>();
-      }
-      report.set_pairs(count);
-      report.set_step_seconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-      reporter_->Post(std::move(report));
-
-      const bool epoch_end = done_in_epoch == spe;
-      if (epoch_end || (every > 0 && global_step % every == 0)) {
-        const bool final = global_step == total;
-        StatusOr<bool> round_ended =
-            SaveAndCommit(a, scope, epoch_end ? epoch + 1 : epoch, epoch_end ? 0 : done_in_epoch,
-                          global_step, final);
-        if (!round_ended.ok() && final) {
-          // The commit may have landed and only its answer got lost (a retry then finds the
-          // job already finished): ask.
-          v1::HeartbeatRequest hb;
-          *hb.mutable_scope() = scope;
-          StatusOr<v1::HeartbeatResponse> r = client_.Heartbeat(hb, Ms(5000));
-          if (r.ok() && r->job_state() == v1::JOB_SUCCEEDED) round_ended = false;
-        }
-        if (!round_ended.ok()) return failed(round_ended.status());
-        if (final) {
-          SaveFinalState(a.rank());
-          return {RoundResult::kDone, "", Status::Ok()};
-        }
-        if (*round_ended) {
-          return {RoundResult::kFailed, "the round ended at this checkpoint: more workers join",
-                  Status::Ok()};
-        }
-      }
-    }
+      return round_ended;
+    };
   }
+  CommitSink sink(std::move(commit));
+  const TrainingLoopResult r = RunTrainingLoop(*model_, plan, collective, sink, lo);
 
-  // Every step is done; rank 0 commits the final checkpoint and the job succeeds.
+  switch (r.end) {
+    case End::kInterrupted:
+      if (stop_) return {RoundResult::kStopped, "stop requested", Status::Ok()};
+      return {RoundResult::kFailed, heartbeat_.AbandonReason(), AbortedError("round ended")};
+    case End::kSinkStopped:
+      return {RoundResult::kFailed, "the round ended at this checkpoint: more workers join",
+              Status::Ok()};
+    case End::kFailed:
+      // The model's own errors would recur in any round; the rest (a peer died, the
+      // coordinator ended the round or could not be reached) is what a new round cures.
+      if (r.failed_in == TrainingLoopResult::Part::kModel ||
+          r.failed_in == TrainingLoopResult::Part::kObserver) {
+        return {RoundResult::kFatal, r.status.ToString(), r.status};
+      }
+      return {RoundResult::kFailed, Abandon() ? heartbeat_.AbandonReason() : r.status.ToString(),
+              r.status};
+    case End::kOutOfTime:
+    case End::kFinished:
+      break;
+  }
   SaveFinalState(a.rank());
+  if (a.rank() == 0 && r.global_step == total) {
+    return {RoundResult::kDone, "", Status::Ok()};  // the final commit ended the job
+  }
+  // Every step is done; rank 0 commits the final checkpoint and the job succeeds.
   while (true) {
     if (stop_) return {RoundResult::kStopped, "stop requested", Status::Ok()};
     v1::HeartbeatRequest hb;
     *hb.mutable_scope() = scope;
-    hb.set_global_step(global_step);
+    hb.set_global_step(r.global_step);
     StatusOr<v1::HeartbeatResponse> resp = client_.Heartbeat(hb, Ms(2000));
     if (resp.ok() && (resp->job_state() == v1::JOB_SUCCEEDED || resp->job_state() == v1::JOB_FAILED ||
                       resp->job_state() == v1::JOB_CANCELLED)) {
       return {RoundResult::kDone, "", Status::Ok()};
     }
-    if (!resp.ok() && resp.status().code() == StatusCode::kAborted) return failed(resp.status());
-    if (heartbeat_.coordinator_lost()) return failed(UnavailableError("coordinator lost"));
+    if (!resp.ok() && resp.status().code() == StatusCode::kAborted) {
+      return {RoundResult::kFailed, Abandon() ? heartbeat_.AbandonReason() : resp.status().ToString(),
+              resp.status()};
+    }
+    if (heartbeat_.coordinator_lost()) {
+      return {RoundResult::kFailed, heartbeat_.AbandonReason(), UnavailableError("coordinator lost")};
+    }
     std::this_thread::sleep_for(Ms(20));
   }
 }

@@ -18,7 +18,9 @@
 #include "core/train/model_bundle.h"
 #include "core/train/module_state.h"
 #include "core/train/pair_inference.h"
+#include "core/train/pair_training_model.h"
 #include "core/train/training_step.h"
+#include "core/train/training_loop.h"
 #include "core/util/files.h"
 #include "core/util/json_fields.h"
 
@@ -74,6 +76,12 @@ StatusOr<PathErrorSummary> Validate(ModelBundle& bundle, PairLoader& loader,
   return acc.Summary();
 }
 
+// Step values that describe the batch rather than a loss term.
+bool IsStepStatistic(const std::string& name) {
+  return name == "total" || name == "usable" || name == "inliers" || name == "supervised" ||
+         name == kHasGradientValue;
+}
+
 nlohmann::json SummaryJson(const PathErrorSummary& s) {
   return {{"pairs", s.pairs},       {"failed", s.failed},
           {"rms_dx", s.rms_dx},     {"rms_dy", s.rms_dy},
@@ -82,6 +90,29 @@ nlohmann::json SummaryJson(const PathErrorSummary& s) {
           {"median_abs_dtheta_deg", s.median_abs_dtheta_deg}, {"localized", s.localized},
           {"success_rate", s.success_rate}};
 }
+
+// Writes checkpoint-latest.ckpt at every checkpoint of a stage, and at its end also the
+// stage's result: stage<N>.ckpt, or <method>.ckpt after the last stage.
+class LocalCheckpointSink final : public CheckpointSink {
+ public:
+  LocalCheckpointSink(std::string latest, std::string final_path)
+      : latest_(std::move(latest)), final_(std::move(final_path)) {}
+  StatusOr<bool> Save(DataParallelModel& model, const CheckpointPoint& at, bool final) override {
+    NOCTUA_RETURN_IF_ERROR(model.Save(latest_, at.epoch, at.global_step));
+    if (final) NOCTUA_RETURN_IF_ERROR(model.Save(final_, at.epoch, at.global_step));
+    return false;
+  }
+
+ private:
+  std::string latest_, final_;
+};
+
+// Sums the step values between progress reports.
+struct ProgressWindow {
+  std::map<std::string, double> sums;
+  int64_t steps = 0, pairs = 0;
+  Clock::time_point since = Clock::now();
+};
 
 }  // namespace
 
@@ -106,51 +137,38 @@ StatusOr<std::string> TrainLocal(Method method, const NoctuaConfig& config_in,
     return InvalidArgumentError(fmt::format("--max-steps: {} is negative", opt.max_steps));
   }
   NoctuaConfig config = config_in;
-  config.data.loader.batch_size = config.train.batch_size;  // one loader batch = one step
-  config.data.loader.seed = config.train.seed;
   NOCTUA_RETURN_IF_ERROR(config.Validate());
-  NOCTUA_ASSIGN_OR_RETURN(at::Device device, ParseDevice(opt.device));
+  NOCTUA_RETURN_IF_ERROR(ParseDevice(opt.device).status());
   NOCTUA_ASSIGN_OR_RETURN(CameraMounting mount, config.camera.Mounting());
-  NOCTUA_RETURN_IF_ERROR(MakeDirectories(opt.out_dir).WithContext("--out"));
 
-  // Data.
+  // Data: the validation pairs are the last of the train split, never trained on.
   NOCTUA_ASSIGN_OR_RETURN(std::string manifest_text, ReadFileToString(opt.manifest));
   NOCTUA_ASSIGN_OR_RETURN(Manifest manifest, ParseManifest(manifest_text, opt.manifest));
   const std::string manifest_hash = Sha256Hex(manifest_text);
   NOCTUA_ASSIGN_OR_RETURN(UtiasDataset dataset, ReadUtiasDataset(opt.data_dir));
   NOCTUA_RETURN_IF_ERROR(CheckManifestMatches(manifest, dataset));
-  std::vector<Sample> train = manifest.train;
-  std::vector<Sample> validation;
   const size_t n_val = std::min<size_t>(static_cast<size_t>(std::max(0, opt.validation_pairs)),
-                                        train.size() / 2);
-  validation.assign(train.end() - static_cast<std::ptrdiff_t>(n_val), train.end());
-  train.resize(train.size() - n_val);
-  if (train.empty()) return InvalidArgumentError(fmt::format("{}: no training pairs", opt.manifest));
-  NOCTUA_ASSIGN_OR_RETURN(std::unique_ptr<PairLoader> loader,
-                          PairLoader::Create(dataset, train, config.data.loader, config.data.sgbm));
+                                        manifest.train.size() / 2);
+  if (manifest.train.size() - n_val == 0) {
+    return InvalidArgumentError(fmt::format("{}: no training pairs", opt.manifest));
+  }
   std::unique_ptr<PairLoader> val_loader;
-  if (!validation.empty()) {
+  if (n_val > 0) {
+    const std::vector<Sample> validation(manifest.train.end() - static_cast<std::ptrdiff_t>(n_val),
+                                         manifest.train.end());
     LoaderOptions vo = config.data.loader;
     vo.shuffle = false;
+    vo.batch_size = config.train.batch_size;
     NOCTUA_ASSIGN_OR_RETURN(val_loader,
                             PairLoader::Create(dataset, validation, vo, config.data.sgbm));
   }
 
-  // Model, and where to start.
-  NOCTUA_ASSIGN_OR_RETURN(ModelBundle bundle,
-                          CreateModelBundle(method, config, device, /*for_training=*/true,
-                                            static_cast<uint64_t>(config.train.seed)));
-  if (!bundle.vgg.from_file) {
-    spdlog::warn("no VGG16 ImageNet weights (models.vgg.weights): using the fallback of "
-                 "docs/models.md, VGG16, {}", bundle.vgg.Describe());
-  }
-  if (!opt.pretrained_featnet.empty()) {
-    NOCTUA_RETURN_IF_ERROR(LoadPretrainedFeatNet(opt.pretrained_featnet, &bundle));
-    spdlog::info("FeatNet from {}", opt.pretrained_featnet);
-  }
+  // Where to start: a resume checkpoint names its stage; transnet-after-featnet with a
+  // pretrained FeatNet starts at stage 1 (that FeatNet is stage 0's result).
   const std::string latest = opt.out_dir + "/checkpoint-latest.ckpt";
-  std::optional<Checkpoint> resume;
-  std::string resume_path = opt.resume == "auto" ? (PathExists(latest) ? latest : "") : opt.resume;
+  const std::string resume_path =
+      opt.resume == "auto" ? (PathExists(latest) ? latest : "") : opt.resume;
+  int first_stage = 0;
   if (!resume_path.empty()) {
     NOCTUA_ASSIGN_OR_RETURN(Checkpoint ck, ReadCheckpoint(resume_path));
     if (ck.meta.method != info.name) {
@@ -162,166 +180,157 @@ StatusOr<std::string> TrainLocal(Method method, const NoctuaConfig& config_in,
           "--resume {}: trained on another manifest (hash {} vs {})", resume_path,
           ck.meta.manifest_hash.substr(0, 12), manifest_hash.substr(0, 12)));
     }
-    NOCTUA_RETURN_IF_ERROR(LoadBundle(ck, &bundle).WithContext(resume_path));
-    resume = std::move(ck);
-    spdlog::info("resuming {} from {} (stage {}, epoch {}, step {})", info.name, resume_path,
-                 resume->meta.stage, resume->meta.epoch, resume->meta.step);
-  }
-
-  TrainLog log(opt.out_dir + "/train_log.jsonl");
-  if (!log.ok()) return InternalError(fmt::format("{}: cannot write train_log.jsonl", opt.out_dir));
-  const std::string config_json = WriteJsonFields(config);
-  const int64_t per_epoch = loader->batches_per_epoch();
-  auto save = [&](const std::string& path, int stage, int64_t epoch, int64_t step,
-                  StageTrainer& trainer) -> Status {
-    Checkpoint ck;
-    ck.meta.method = std::string(info.name);
-    ck.meta.stage = stage;
-    ck.meta.epoch = epoch;
-    ck.meta.step = step;
-    ck.meta.config_json = config_json;
-    ck.meta.manifest_hash = manifest_hash;
-    ck.meta.note = fmt::format("noctua train --local; vgg16: {}", bundle.vgg.Describe());
-    SaveBundle(bundle, &ck);
-    SaveAdamState(trainer.optimizer(), "adam", &ck);
-    return WriteCheckpoint(path, ck);
-  };
-
-  // A multi-stage method whose first stage trains only FeatNet (transnet-after-featnet) starts
-  // from a given pretrained FeatNet at its next stage: that FeatNet is the first stage's result.
-  int first_stage = resume ? static_cast<int>(resume->meta.stage) : 0;
-  if (!resume && !opt.pretrained_featnet.empty() && info.num_stages > 1 &&
-      info.stages[0].train_featnet && !info.stages[0].train_transform) {
+    if (ck.meta.stage < 0 || ck.meta.stage >= info.num_stages) {
+      return InvalidArgumentError(fmt::format("--resume {}: stage {} of a {}-stage method",
+                                              resume_path, ck.meta.stage, info.num_stages));
+    }
+    first_stage = static_cast<int>(ck.meta.stage);
+  } else if (!opt.pretrained_featnet.empty() && info.num_stages > 1 &&
+             info.stages[0].train_featnet && !info.stages[0].train_transform) {
     first_stage = 1;
     spdlog::info("{}: stage 1/{} (FeatNet) taken from --pretrained-featnet", info.name,
                  info.num_stages);
   }
+  NOCTUA_RETURN_IF_ERROR(MakeDirectories(opt.out_dir).WithContext("--out"));
+  TrainLog log(opt.out_dir + "/train_log.jsonl");
+  if (!log.ok()) return InternalError(fmt::format("{}: cannot write train_log.jsonl", opt.out_dir));
+
+  std::string previous_stage;  // the checkpoint the next stage starts from
   for (int stage = first_stage; stage < info.num_stages; ++stage) {
-    NOCTUA_ASSIGN_OR_RETURN(std::unique_ptr<StageTrainer> trainer,
-                            StageTrainer::Create(&bundle, stage, config));
-    int64_t step = 0, start_epoch = 0;
-    if (resume && stage == first_stage) {
-      NOCTUA_RETURN_IF_ERROR(LoadAdamState("adam", *resume, &trainer->optimizer()));
-      step = resume->meta.step;
-      start_epoch = resume->meta.epoch;
+    const bool resuming = stage == first_stage && !resume_path.empty();
+    PairTrainingModelOptions mo;
+    mo.data_dir = opt.data_dir;
+    mo.manifest = opt.manifest;
+    mo.pretrained_featnet = opt.pretrained_featnet;
+    mo.init_checkpoint = resuming ? resume_path : previous_stage;
+    mo.stage = stage;
+    mo.device = opt.device;
+    mo.seed = config.train.seed;
+    mo.holdout_last = static_cast<int64_t>(n_val);
+    mo.checkpoint_note = "noctua train --local";
+    NOCTUA_ASSIGN_OR_RETURN(std::unique_ptr<PairTrainingModel> model,
+                            CreatePairTrainingModel(method, config, mo));
+    if (stage == first_stage && !model->bundle().vgg.from_file) {
+      spdlog::warn("no VGG16 ImageNet weights (models.vgg.weights): using the fallback of "
+                   "docs/models.md, VGG16, {}", model->bundle().vgg.Describe());
     }
-    const int64_t planned = opt.max_steps > 0
-                                ? std::min(opt.max_steps, config.train.epochs * per_epoch)
-                                : config.train.epochs * per_epoch;
-    const int64_t epochs = (planned + per_epoch - 1) / per_epoch;
+    TrainingLoopOptions lo;
+    if (resuming) {
+      NOCTUA_RETURN_IF_ERROR(model->Load(resume_path, &lo.start_epoch, &lo.start_global_step));
+      spdlog::info("resuming {} from {} (stage {}, epoch {}, step {})", info.name, resume_path,
+                   stage, lo.start_epoch, lo.start_global_step);
+    }
+    const TrainSchedule schedule{model->num_samples(), config.train.batch_size,
+                                 config.train.epochs};
+    lo.epochs = schedule.epochs;
+    lo.steps_per_epoch = schedule.steps_per_epoch();
+    lo.stop_after = opt.max_steps;
+    lo.checkpoint_every = opt.checkpoint_every;
+    lo.max_seconds = opt.max_seconds;
+    const int64_t planned = opt.max_steps > 0 ? std::min(opt.max_steps, schedule.total_steps())
+                                              : schedule.total_steps();
     spdlog::info("{} stage {}/{}: {} steps ({} epochs of {} batches of {} pairs)", info.name,
-                 stage + 1, info.num_stages, planned, epochs, per_epoch,
-                 config.train.batch_size);
+                 stage + 1, info.num_stages, planned, (planned + lo.steps_per_epoch - 1) /
+                 lo.steps_per_epoch, lo.steps_per_epoch, config.train.batch_size);
 
-    auto t_start = Clock::now(), t_report = t_start;
-    bool out_of_time = false;
-    int64_t pairs_since = 0, steps_since = 0, step_at_start = step;
-    std::map<std::string, double> sums;
-    double total_sum = 0;
-    for (int64_t epoch = start_epoch; epoch < epochs && step < planned && !out_of_time; ++epoch) {
-      loader->StartEpoch(epoch);
-      // A mid-epoch resume skips the batches already trained on (the order is seeded).
-      for (int64_t skip = step - epoch * per_epoch; skip > 0; --skip) {
-        NOCTUA_ASSIGN_OR_RETURN(std::optional<PairBatch> b, loader->Next());
-        if (!b) break;
+    const auto t_start = Clock::now();
+    const int64_t step_at_start = lo.start_global_step;
+    ProgressWindow window;
+    auto validate = [&](int64_t epoch, int64_t step) -> Status {
+      NOCTUA_ASSIGN_OR_RETURN(PathErrorSummary v,
+                              Validate(model->bundle(), *val_loader, config, mount));
+      TrainProgress p;
+      p.stage = stage;
+      p.epoch = epoch;
+      p.step = step;
+      p.validation = true;
+      p.validation_summary = v;
+      if (progress) progress(p);
+      log.Write({{"stage", stage},
+                 {"epoch", epoch},
+                 {"step", step},
+                 {"seconds", Seconds(t_start, Clock::now())},
+                 {"validation", SummaryJson(v)}});
+      return Status::Ok();
+    };
+    lo.on_step = [&](const StepRecord& r) -> Status {
+      const auto value = [&r](const char* name) {
+        auto it = r.values.find(name);
+        return it == r.values.end() ? 0.0 : it->second;
+      };
+      nlohmann::json rec = {{"stage", stage},
+                            {"epoch", r.epoch},
+                            {"step", r.global_step},
+                            {"seconds", Seconds(t_start, Clock::now())},
+                            {"total", value("total")},
+                            {"usable_pairs", std::llround(value("usable") *
+                                                          static_cast<double>(r.pairs))},
+                            {"inliers", value("inliers")},
+                            {"supervised", value("supervised")}};
+      for (const auto& [k, v] : r.values) {
+        if (!IsStepStatistic(k)) rec[k] = v;
       }
-      const bool pose_on = epoch >= config.train.keypoint_only_epochs;
-      while (step < planned && !out_of_time) {
-        NOCTUA_ASSIGN_OR_RETURN(std::optional<PairBatch> batch, loader->Next());
-        if (!batch) break;
-        trainer->ZeroGrad();
-        NOCTUA_ASSIGN_OR_RETURN(StepLosses l, trainer->ForwardBackward(*batch, pose_on));
-        if (l.has_gradient) trainer->Step();
-        ++step;
-        ++steps_since;
-        pairs_since += l.pairs;
-        for (const auto& [k, v] : l.terms) sums[k] += v;
-        total_sum += l.total;
-        const double elapsed = Seconds(t_start, Clock::now());
-        out_of_time = opt.max_seconds > 0 && elapsed >= opt.max_seconds;
-        nlohmann::json rec = {{"stage", stage},
-                              {"epoch", epoch},
-                              {"step", step},
-                              {"seconds", elapsed},
-                              {"total", l.total},
-                              {"usable_pairs", l.usable_pairs},
-                              {"inliers", l.mean_inliers},
-                              {"supervised", l.mean_supervised}};
-        for (const auto& [k, v] : l.terms) rec[k] = v;
-        log.Write(rec);
-
-        const auto now = Clock::now();
-        if (Seconds(t_report, now) >= opt.log_every_s || step == planned || out_of_time) {
-          TrainProgress p;
-          p.stage = stage;
-          p.num_stages = info.num_stages;
-          p.epoch = epoch;
-          p.epochs = epochs;
-          p.step = step;
-          p.steps_total = planned;
-          for (const auto& [k, v] : sums) p.losses[k] = v / static_cast<double>(steps_since);
-          p.total_loss = total_sum / static_cast<double>(steps_since);
-          p.pairs_per_second = static_cast<double>(pairs_since) / Seconds(t_report, now);
-          const double steps_per_s =
-              static_cast<double>(step - step_at_start) / std::max(1e-9, Seconds(t_start, now));
-          p.eta_seconds = static_cast<double>(planned - step) / std::max(1e-9, steps_per_s);
-          if (progress) progress(p);
-          sums.clear();
-          total_sum = 0;
-          steps_since = pairs_since = 0;
-          t_report = now;
-        }
-        if (opt.checkpoint_every > 0 && step % opt.checkpoint_every == 0) {
-          NOCTUA_RETURN_IF_ERROR(save(latest, stage, step / per_epoch, step, *trainer));
-        }
-        if (val_loader && opt.validate_every > 0 && step % opt.validate_every == 0) {
-          NOCTUA_ASSIGN_OR_RETURN(PathErrorSummary v, Validate(bundle, *val_loader, config, mount));
-          TrainProgress p;
-          p.stage = stage;
-          p.step = step;
-          p.validation = true;
-          p.validation_summary = v;
-          if (progress) progress(p);
-          log.Write({{"stage", stage},
-                     {"step", step},
-                     {"seconds", Seconds(t_start, Clock::now())},
-                     {"validation", SummaryJson(v)}});
-        }
-      }
-      // An epoch cut short by the time budget is not complete.
-      NOCTUA_RETURN_IF_ERROR(
-          save(latest, stage, out_of_time ? step / per_epoch : epoch + 1, step, *trainer));
-      if (val_loader && opt.validate_every == 0) {
-        NOCTUA_ASSIGN_OR_RETURN(PathErrorSummary v, Validate(bundle, *val_loader, config, mount));
+      log.Write(rec);
+      for (const auto& [k, v] : r.values) window.sums[k] += v;
+      ++window.steps;
+      window.pairs += r.pairs;
+      const auto now = Clock::now();
+      const bool last = r.global_step == planned ||
+                        (opt.max_seconds > 0 && r.seconds >= opt.max_seconds);
+      if (Seconds(window.since, now) >= opt.log_every_s || last) {
         TrainProgress p;
         p.stage = stage;
-        p.epoch = epoch;
-        p.step = step;
-        p.validation = true;
-        p.validation_summary = v;
+        p.num_stages = info.num_stages;
+        p.epoch = r.epoch;
+        p.epochs = (planned + lo.steps_per_epoch - 1) / lo.steps_per_epoch;
+        p.step = r.global_step;
+        p.steps_total = planned;
+        const double n = static_cast<double>(window.steps);
+        for (const auto& [k, v] : window.sums) {
+          if (k == "total") {
+            p.total_loss = v / n;
+          } else if (!IsStepStatistic(k)) {
+            p.losses[k] = v / n;
+          }
+        }
+        p.pairs_per_second = static_cast<double>(window.pairs) / Seconds(window.since, now);
+        const double steps_per_s = static_cast<double>(r.global_step - step_at_start) /
+                                   std::max(1e-9, Seconds(t_start, now));
+        p.eta_seconds = static_cast<double>(planned - r.global_step) / std::max(1e-9, steps_per_s);
         if (progress) progress(p);
-        log.Write({{"stage", stage},
-                   {"epoch", epoch},
-                   {"step", step},
-                   {"seconds", Seconds(t_start, Clock::now())},
-                   {"validation", SummaryJson(v)}});
+        window = ProgressWindow{};
+      }
+      if (val_loader && ((opt.validate_every > 0 && r.global_step % opt.validate_every == 0) ||
+                         (opt.validate_every == 0 && r.epoch_end))) {
+        NOCTUA_RETURN_IF_ERROR(validate(r.epoch, r.global_step));
+      }
+      return Status::Ok();
+    };
+
+    const bool last_stage = stage + 1 == info.num_stages;
+    const std::string result_path =
+        opt.out_dir + (last_stage ? "/" + std::string(info.name) + ".ckpt"
+                                  : fmt::format("/stage{}.ckpt", stage));
+    LocalCheckpointSink sink(latest, result_path);
+    ScheduleStepPlan plan(schedule, config.train.seed, /*world_size=*/1, /*rank=*/0,
+                          /*micro_batch_size=*/0);
+    Collective one_process;
+    if (lo.start_global_step >= planned) {
+      // A resumed stage that was already complete: (re)write its result.
+      NOCTUA_RETURN_IF_ERROR(model->Save(result_path, lo.start_epoch, lo.start_global_step));
+    } else {
+      const TrainingLoopResult r = RunTrainingLoop(*model, plan, one_process, sink, lo);
+      if (r.end == TrainingLoopResult::End::kFailed) return r.status;
+      if (r.end == TrainingLoopResult::End::kOutOfTime) {
+        spdlog::info("{} stage {}/{}: time budget of {} s spent after {} steps", info.name,
+                     stage + 1, info.num_stages, opt.max_seconds, r.global_step);
       }
     }
-    if (out_of_time) {
-      spdlog::info("{} stage {}/{}: time budget of {} s spent after {} steps", info.name,
-                   stage + 1, info.num_stages, opt.max_seconds, step);
+    if (last_stage) {
+      spdlog::info("{}: final checkpoint {}", info.name, result_path);
+      return result_path;
     }
-    if (stage + 1 < info.num_stages) {
-      // The next stage starts from this one's networks, with a fresh optimiser.
-      resume.reset();
-      NOCTUA_RETURN_IF_ERROR(save(opt.out_dir + fmt::format("/stage{}.ckpt", stage), stage, epochs,
-                                  step, *trainer));
-    } else {
-      const std::string final_path = opt.out_dir + "/" + std::string(info.name) + ".ckpt";
-      NOCTUA_RETURN_IF_ERROR(save(final_path, stage, epochs, step, *trainer));
-      spdlog::info("{}: final checkpoint {}", info.name, final_path);
-      return final_path;
-    }
+    previous_stage = result_path;  // the next stage starts from these networks, fresh Adam
   }
   return InternalError("training ended without a final stage");
 }

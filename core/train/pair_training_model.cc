@@ -16,6 +16,7 @@
 #include "core/train/checkpoint.h"
 #include "core/train/model_bundle.h"
 #include "core/train/module_state.h"
+#include "core/train/training_loop.h"
 #include "core/train/training_step.h"
 #include "core/util/files.h"
 #include "core/util/json_fields.h"
@@ -34,30 +35,38 @@ std::vector<std::string> StageLossNames(const TrainingStage& stage) {
   if (l.pose) names.push_back("pose");
   names.push_back("total");
   names.push_back("usable");  // fraction of the micro-batch's pairs with enough inliers
+  names.push_back("inliers");
+  names.push_back("supervised");
+  names.push_back(kHasGradientValue);
   return names;
 }
 
-class PairTrainingModel final : public DataParallelModel {
+class StagePairTrainingModel final : public PairTrainingModel {
  public:
-  PairTrainingModel(Method method, int stage, NoctuaConfig config, ModelBundle bundle,
-                    std::unique_ptr<PairLoader> reader, std::string manifest_hash)
+  StagePairTrainingModel(Method method, int stage, NoctuaConfig config, ModelBundle bundle,
+                         std::unique_ptr<PairLoader> reader, std::string manifest_hash,
+                         int64_t num_samples, std::string note)
       : method_(method),
         stage_(stage),
         config_(std::move(config)),
         bundle_(std::move(bundle)),
         reader_(std::move(reader)),
         manifest_hash_(std::move(manifest_hash)),
+        num_samples_(num_samples),
+        note_(std::move(note)),
         config_json_(WriteJsonFields(config_)) {}
 
   Status Init() {
     NOCTUA_ASSIGN_OR_RETURN(trainer_, StageTrainer::Create(&bundle_, stage_, config_));
     loss_names_ = StageLossNames(trainer_->stage_info());
     if (trainer_->HasTransNetWarmup()) {
-      loss_names_.insert(loss_names_.end() - 2, "transnet_warmup");
+      loss_names_.insert(loss_names_.end() - 5, "transnet_warmup");
     }
     return Status::Ok();
   }
 
+  ModelBundle& bundle() override { return bundle_; }
+  int64_t num_samples() const override { return num_samples_; }
   std::vector<at::Tensor> parameters() override { return trainer_->parameters(); }
 
   std::vector<at::Tensor> buffers() override {
@@ -85,10 +94,11 @@ class PairTrainingModel final : public DataParallelModel {
     std::vector<size_t> indices;
     indices.reserve(ids.size());
     for (int64_t id : ids) {
-      if (id < 0 || static_cast<size_t>(id) >= reader_->num_samples()) {
+      if (id < 0 || id >= num_samples_) {
         return OutOfRangeError(fmt::format(
-            "sample id {}: the manifest's train split has {} pairs (job num_samples too large?)",
-            id, reader_->num_samples()));
+            "sample id {}: the manifest's train split has {} pairs to train on (job num_samples "
+            "too large?)",
+            id, num_samples_));
       }
       indices.push_back(static_cast<size_t>(id));
     }
@@ -100,6 +110,9 @@ class PairTrainingModel final : public DataParallelModel {
     for (const auto& [k, v] : l.terms) out[k] = v;
     out["total"] = l.total;
     out["usable"] = l.pairs > 0 ? static_cast<double>(l.usable_pairs) / l.pairs : 0.0;
+    out["inliers"] = l.mean_inliers;
+    out["supervised"] = l.mean_supervised;
+    out[kHasGradientValue] = l.has_gradient ? 1.0 : 0.0;
     return out;
   }
 
@@ -122,7 +135,7 @@ class PairTrainingModel final : public DataParallelModel {
     ck.meta.step = global_step;
     ck.meta.config_json = config_json_;
     ck.meta.manifest_hash = manifest_hash_;
-    ck.meta.note = fmt::format("noctua-worker; vgg16: {}", bundle_.vgg.Describe());
+    ck.meta.note = fmt::format("{}; vgg16: {}", note_, bundle_.vgg.Describe());
     SaveBundle(bundle_, &ck);
     SaveAdamState(trainer_->optimizer(), "adam", &ck);
     return WriteCheckpoint(path, ck);
@@ -152,6 +165,8 @@ class PairTrainingModel final : public DataParallelModel {
   ModelBundle bundle_;
   std::unique_ptr<PairLoader> reader_;
   const std::string manifest_hash_;
+  const int64_t num_samples_;
+  const std::string note_;
   const std::string config_json_;
   std::unique_ptr<StageTrainer> trainer_;
   std::vector<std::string> loss_names_;
@@ -192,7 +207,7 @@ Status ParsePairTrainingModelOptions(const std::string& text, PairTrainingModelO
   return Status::Ok();
 }
 
-StatusOr<std::unique_ptr<DataParallelModel>> CreatePairTrainingModel(
+StatusOr<std::unique_ptr<PairTrainingModel>> CreatePairTrainingModel(
     Method method, const NoctuaConfig& config_in, const PairTrainingModelOptions& opt) {
   const MethodInfo& info = GetMethodInfo(method);
   if (!info.trained()) {
@@ -208,7 +223,11 @@ StatusOr<std::unique_ptr<DataParallelModel>> CreatePairTrainingModel(
         "model_options.pretrained_featnet: method {} trains in front of a pretrained FeatNet",
         info.name));
   }
-  if (opt.stage > 0 && opt.init_checkpoint.empty()) {
+  // transnet-after-featnet's first stage trains FeatNet alone: a pretrained FeatNet is its
+  // result, and stage 1 may start from it.
+  const bool featnet_is_stage0 = opt.stage == 1 && !opt.pretrained_featnet.empty() &&
+                                 info.stages[0].train_featnet && !info.stages[0].train_transform;
+  if (opt.stage > 0 && opt.init_checkpoint.empty() && !featnet_is_stage0) {
     return InvalidArgumentError(fmt::format(
         "model_options.init_checkpoint: stage {} of {} starts from the previous stage's "
         "checkpoint",
@@ -226,6 +245,12 @@ StatusOr<std::unique_ptr<DataParallelModel>> CreatePairTrainingModel(
   NOCTUA_ASSIGN_OR_RETURN(Manifest manifest, ParseManifest(manifest_text, manifest_path));
   NOCTUA_ASSIGN_OR_RETURN(UtiasDataset dataset, ReadUtiasDataset(opt.data_dir));
   NOCTUA_RETURN_IF_ERROR(CheckManifestMatches(manifest, dataset));
+  const int64_t train_pairs = static_cast<int64_t>(manifest.train.size());
+  if (opt.holdout_last < 0 || opt.holdout_last >= train_pairs) {
+    return InvalidArgumentError(fmt::format(
+        "{}: {} training pairs, {} of them held out: none left to train on", manifest_path,
+        train_pairs, opt.holdout_last));
+  }
   NOCTUA_ASSIGN_OR_RETURN(
       std::unique_ptr<PairLoader> reader,
       PairLoader::Create(dataset, manifest.train, config.data.loader, config.data.sgbm));
@@ -240,11 +265,11 @@ StatusOr<std::unique_ptr<DataParallelModel>> CreatePairTrainingModel(
     NOCTUA_ASSIGN_OR_RETURN(Checkpoint ck, ReadCheckpoint(opt.init_checkpoint));
     NOCTUA_RETURN_IF_ERROR(LoadBundle(ck, &bundle).WithContext(opt.init_checkpoint));
   }
-  auto model = std::make_unique<PairTrainingModel>(method, opt.stage, std::move(config),
-                                                   std::move(bundle), std::move(reader),
-                                                   Sha256Hex(manifest_text));
+  auto model = std::make_unique<StagePairTrainingModel>(
+      method, opt.stage, std::move(config), std::move(bundle), std::move(reader),
+      Sha256Hex(manifest_text), train_pairs - opt.holdout_last, opt.checkpoint_note);
   NOCTUA_RETURN_IF_ERROR(model->Init());
-  return std::unique_ptr<DataParallelModel>(std::move(model));
+  return std::unique_ptr<PairTrainingModel>(std::move(model));
 }
 
 }  // namespace noctua

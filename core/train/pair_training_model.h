@@ -7,9 +7,10 @@
 // disparity cache of data.loader.disparity_cache. A two-stage method (transnet-after-featnet)
 // trains one stage per job: stage 1 starts from the stage-0 job's checkpoint (init_checkpoint).
 //
-// Every step takes an optimiser step, even when no pair of the global batch had enough
-// ground-truth inliers (the ranks cannot know without another collective, and all must step
-// alike); the local harness skips such steps instead.
+// Besides the stage's losses, "total" and "usable" (the share of the micro-batch's pairs with
+// enough ground-truth inliers), every step reports "inliers" and "supervised" (per pair: the
+// pose loss's and the keypoint loss's matches) and kHasGradientValue, with which the training
+// loop (training_loop.h) skips the optimiser step of a global batch that taught nothing.
 // Thread-safety: as DataParallelModel (one driving thread).
 #ifndef NOCTUA_CORE_TRAIN_PAIR_TRAINING_MODEL_H_
 #define NOCTUA_CORE_TRAIN_PAIR_TRAINING_MODEL_H_
@@ -19,6 +20,7 @@
 
 #include "core/config/config.h"
 #include "core/models/method_registry.h"
+#include "core/train/model_bundle.h"
 #include "core/train/train_step.h"
 #include "core/util/status.h"
 
@@ -32,6 +34,18 @@ struct PairTrainingModelOptions {
   int stage = 0;                   // which stage of the method this job trains
   std::string device = "cpu";
   int64_t seed = 0;                // network initialisation (the same on every rank)
+  // Pairs at the end of the train split that are not trained on (the local harness's
+  // validation pairs); sample ids cover the others.
+  int64_t holdout_last = 0;
+  std::string checkpoint_note = "noctua-worker";  // recorded in every checkpoint it saves
+};
+
+// A DataParallelModel whose networks the caller can also read (to validate between steps).
+class PairTrainingModel : public DataParallelModel {
+ public:
+  virtual ModelBundle& bundle() = 0;
+  // Pairs the sample ids index: the train split less holdout_last.
+  virtual int64_t num_samples() const = 0;
 };
 
 // Parses a JobSpec's model_options text: a JSON object with any of "manifest",
@@ -39,8 +53,10 @@ struct PairTrainingModelOptions {
 Status ParsePairTrainingModelOptions(const std::string& json, PairTrainingModelOptions* options);
 
 // INVALID_ARGUMENT for a method with nothing to train, a stage it lacks, a missing pretrained
-// FeatNet; the data, manifest and checkpoint errors of their readers.
-StatusOr<std::unique_ptr<DataParallelModel>> CreatePairTrainingModel(
+// FeatNet, a later stage without the checkpoint it starts from (init_checkpoint, or for
+// transnet-after-featnet's stage 1 the pretrained FeatNet that replaces stage 0); the data,
+// manifest and checkpoint errors of their readers.
+StatusOr<std::unique_ptr<PairTrainingModel>> CreatePairTrainingModel(
     Method method, const NoctuaConfig& config, const PairTrainingModelOptions& options);
 
 }  // namespace noctua

@@ -2,7 +2,6 @@
 
 # What it shares with its clients (the token, TLS, the checkpoint checksum) is rpc/'s.
 add_library(noctua_coordinator
-  sharding.cc
   job_spec.cc
   journal.cc
   round_store.cc

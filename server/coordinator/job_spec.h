@@ -9,7 +9,7 @@
 
 #include "core/util/status.h"
 #include "noctua/v1/jobs.pb.h"
-#include "server/coordinator/sharding.h"
+#include "core/train/sharding.h"
 
 namespace noctua {
 

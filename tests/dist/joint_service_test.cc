@@ -40,7 +40,7 @@ std::unique_ptr<DataParallelModel> MakeModel(const NoctuaConfig& config) {
   o.data_dir = testing::GetTinyDataset().root;
   o.manifest = testing::GetTinyDataset().manifest;
   o.seed = kSeed;
-  StatusOr<std::unique_ptr<DataParallelModel>> m =
+  StatusOr<std::unique_ptr<PairTrainingModel>> m =
       CreatePairTrainingModel(Method::kJoint, config, o);
   EXPECT_TRUE(m.ok()) << m.status();
   return m.ok() ? std::move(m).value() : nullptr;

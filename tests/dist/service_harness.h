@@ -16,7 +16,7 @@
 
 #include "core/util/status.h"
 #include "noctua/v1/jobs.grpc.pb.h"
-#include "server/coordinator/sharding.h"
+#include "core/train/sharding.h"
 #include "worker/toy_regression.h"
 
 namespace noctua {

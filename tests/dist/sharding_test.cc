@@ -1,6 +1,6 @@
 // Sharding: every pair exactly once per epoch, equal shard sizes, seeded and per-epoch
 // permutations, and re-sharding of an epoch's remaining steps over a new world size.
-#include "server/coordinator/sharding.h"
+#include "core/train/sharding.h"
 
 #include <algorithm>
 #include <cmath>

@@ -8,8 +8,8 @@
 // exactly one step of each epoch, and after a failure the remaining steps of the epoch are
 // simply split over the new world size.
 // Thread-safety: pure functions.
-#ifndef NOCTUA_SERVER_COORDINATOR_SHARDING_H_
-#define NOCTUA_SERVER_COORDINATOR_SHARDING_H_
+#ifndef NOCTUA_CORE_TRAIN_SHARDING_H_
+#define NOCTUA_CORE_TRAIN_SHARDING_H_
 
 #include <cstdint>
 #include <utility>
@@ -42,4 +42,4 @@ std::vector<int64_t> StepShardIds(const std::vector<int64_t>& permutation,
 
 }  // namespace noctua
 
-#endif  // NOCTUA_SERVER_COORDINATOR_SHARDING_H_
+#endif  // NOCTUA_CORE_TRAIN_SHARDING_H_

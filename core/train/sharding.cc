@@ -1,4 +1,4 @@
-#include "server/coordinator/sharding.h"
+#include "core/train/sharding.h"
 
 #include <algorithm>
 
