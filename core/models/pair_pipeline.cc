@@ -63,7 +63,7 @@ StatusOr<FeatureLosses> ComputeFeatureLosses(const PairMatches& m, const at::Ten
                             KeypointLossPerPair(m.source.points, m.target.points, T_ts,
                                                 out.supervised, options.reduction,
                                                 options.keypoint, calibration, huber));
-    out.keypoint = MeanOverUsable(kp, kp_usable);
+    out.keypoint = MeanOverPairs(kp, kp_usable);
     // Matching loss: -log p(true correspondence), averaged over each pair's supervised matches.
     at::Tensor truth = ProjectPoints(TransformPoints(T_ts.to(m.source.points.scalar_type()),
                                                      m.source.points.detach()),
@@ -75,7 +75,7 @@ StatusOr<FeatureLosses> ComputeFeatureLosses(const PairMatches& m, const at::Ten
     at::Tensor sup = out.supervised.to(logp.scalar_type());
     at::Tensor nll = -(at::where(out.supervised, logp, at::zeros_like(logp))).sum(1) /
                      sup.sum(1).clamp_min(1.0);
-    out.match = MeanOverUsable(nll, kp_usable);
+    out.match = MeanOverPairs(nll, kp_usable);
     at::Tensor w = at::where(out.inliers.inliers, m.weights, at::zeros_like(m.weights));
     if (options.pose) {
       NOCTUA_ASSIGN_OR_RETURN(out.estimate, EstimatePoseUsable(m.source.points, m.target.points,
@@ -83,7 +83,7 @@ StatusOr<FeatureLosses> ComputeFeatureLosses(const PairMatches& m, const at::Ten
       NOCTUA_ASSIGN_OR_RETURN(at::Tensor pl, PoseLossPerPair(out.estimate, T_ts,
                                                              options.rotation_weight,
                                                              options.reduction));
-      out.pose = MeanOverUsable(pl, out.inliers.usable);
+      out.pose = MeanOverPairs(pl, out.inliers.usable);
     } else {
       const int64_t B = m.source.points.size(0);
       const at::TensorOptions opt = m.source.points.options().requires_grad(false);

@@ -1,5 +1,7 @@
 #include "core/models/pose_losses.h"
 
+#include <algorithm>
+
 #include <ATen/ATen.h>
 #include <c10/core/GradMode.h>
 #include <fmt/format.h>
@@ -169,10 +171,9 @@ StatusOr<at::Tensor> PoseLossPerPair(const BatchedPose& estimate, const at::Tens
   });
 }
 
-at::Tensor MeanOverUsable(const at::Tensor& per_pair, const at::Tensor& usable) {
-  at::Tensor u = usable.to(at::kBool);
-  at::Tensor masked = at::where(u, per_pair, at::zeros_like(per_pair));
-  return masked.sum() / u.sum().clamp_min(1).to(per_pair.scalar_type());
+at::Tensor MeanOverPairs(const at::Tensor& per_pair, const at::Tensor& usable) {
+  at::Tensor masked = at::where(usable.to(at::kBool), per_pair, at::zeros_like(per_pair));
+  return masked.sum() / static_cast<double>(std::max<int64_t>(per_pair.numel(), 1));
 }
 
 at::Tensor PoseMatrices(const BatchedPose& pose) {

@@ -94,9 +94,12 @@ StatusOr<at::Tensor> KeypointLossPerPair(const at::Tensor& src_points,
 StatusOr<at::Tensor> PoseLossPerPair(const BatchedPose& estimate, const at::Tensor& T_ts,
                                      double rotation_weight, LossReduction reduction);
 
-// Mean of per_pair (B,) over the usable (B,) bool pairs: a scalar, 0 (still part of the graph)
-// when none is usable.
-at::Tensor MeanOverUsable(const at::Tensor& per_pair, const at::Tensor& usable);
+// Sum of per_pair (B,) over the usable (B,) bool pairs, divided by B: every pair of the batch
+// counts, an unusable one as 0 (still part of the graph when none is usable). Dividing by B
+// rather than by the usable count makes the loss of a batch the pair-weighted mean of its
+// parts' losses, so a step's gradient does not depend on how data-parallel ranks and
+// micro-batches split its batch (core/train/train_step.h).
+at::Tensor MeanOverPairs(const at::Tensor& per_pair, const at::Tensor& usable);
 
 // (B, 4, 4) homogeneous matrices of a BatchedPose.
 at::Tensor PoseMatrices(const BatchedPose& pose);

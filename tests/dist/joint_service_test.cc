@@ -13,6 +13,8 @@
 #include <gtest/gtest.h>
 #include <torch/utils.h>
 
+#include "core/train/checkpoint.h"
+#include "core/train/local_trainer.h"
 #include "core/train/pair_training_model.h"
 #include "core/util/json_fields.h"
 #include "tests/dist/service_harness.h"
@@ -35,13 +37,14 @@ NoctuaConfig JobConfig() {
   return c;
 }
 
-std::unique_ptr<DataParallelModel> MakeModel(const NoctuaConfig& config) {
+std::unique_ptr<DataParallelModel> MakeModel(const NoctuaConfig& config,
+                                             Method method = Method::kJoint) {
   PairTrainingModelOptions o;
   o.data_dir = testing::GetTinyDataset().root;
   o.manifest = testing::GetTinyDataset().manifest;
   o.seed = kSeed;
   StatusOr<std::unique_ptr<PairTrainingModel>> m =
-      CreatePairTrainingModel(Method::kJoint, config, o);
+      CreatePairTrainingModel(method, config, o);
   EXPECT_TRUE(m.ok()) << m.status();
   return m.ok() ? std::move(m).value() : nullptr;
 }
@@ -160,6 +163,104 @@ TEST(JointServiceTest, TwoWorkersTrainTheJointModelAndMatchASingleProcess) {
               diff, moved);
   EXPECT_LT(diff, 1e-5);
   EXPECT_GT(moved, 1e-4);  // two Adam steps at lr 1e-3 moved the parameters
+}
+
+// Issue 18's one loop: `noctua train --local` and a cluster job are the same loop, so from the
+// same seed a one-worker job ends with exactly the parameters of the local run, bit for bit,
+// and a two-worker job with the same global batch ends with them up to the order of float
+// sums (each rank's half-batch gradient is summed by the all-reduce, where one process sums
+// the whole batch inside backward). The local run is also interrupted halfway and resumed:
+// it continues the same trajectory.
+TEST(OneLoopTest, TrainLocalAndOneAndTwoWorkerJobsTakeTheSameSteps) {
+  at::set_num_threads(1);  // the workers run with --threads 1: same kernels, same sums
+  const testing::TinyDataset& data = testing::GetTinyDataset();
+  NoctuaConfig config = JobConfig();
+  config.train.batch_size = 8;
+  // train --local trains the whole train split (no validation pairs held out).
+  const int64_t samples = testing::TinyDatasetOptions{}.train_pairs;
+  const TrainSchedule schedule{samples, config.train.batch_size, config.train.epochs};
+  ASSERT_GE(schedule.total_steps(), 3);
+
+  const std::string dir = ::testing::TempDir() + "/noctua-one-loop";
+  std::filesystem::remove_all(dir);
+  LocalTrainOptions lo;
+  lo.data_dir = data.root;
+  lo.manifest = data.manifest;
+  lo.validation_pairs = 0;
+  lo.out_dir = dir + "/local";
+  StatusOr<std::string> local = TrainLocal(Method::kFeatNet, config, lo, {});
+  ASSERT_TRUE(local.ok()) << local.status();
+  // The same run stopped after one step and resumed from its latest checkpoint.
+  lo.out_dir = dir + "/resumed";
+  lo.max_steps = 1;
+  ASSERT_TRUE(TrainLocal(Method::kFeatNet, config, lo, {}).ok());
+  lo.max_steps = 0;
+  lo.resume = "auto";
+  StatusOr<std::string> resumed = TrainLocal(Method::kFeatNet, config, lo, {});
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+
+  auto params_of = [&](const std::string& path) {
+    std::unique_ptr<DataParallelModel> m = MakeModel(config, Method::kFeatNet);
+    int64_t epoch = 0, step = 0;
+    Status s = m ? m->Load(path, &epoch, &step) : InternalError("no model");
+    EXPECT_TRUE(s.ok()) << s;
+    return m ? Params(*m) : std::vector<at::Tensor>{};
+  };
+  auto run_job = [&](int workers) {
+    Cluster cluster("one-loop-" + std::to_string(workers));
+    cluster.StartCoordinator();
+    v1::JobSpec spec;
+    spec.set_name("one-loop");
+    spec.set_model("featnet");
+    spec.set_model_options("{\"manifest\": \"" + data.manifest + "\"}");
+    spec.set_data_path(data.root);
+    spec.set_num_samples(samples);
+    spec.set_config_json(WriteJsonFields(config));
+    spec.set_micro_batch_size(0);
+    spec.set_min_workers(workers);
+    spec.set_max_workers(workers);
+    spec.set_checkpoint_dir(cluster.dir() + "/ck");
+    spec.set_checkpoint_every_steps(0);
+    spec.set_rendezvous_grace_s(0.5);
+    spec.set_collective_timeout_s(120);
+    StatusOr<std::string> id = cluster.Submit(spec);
+    EXPECT_TRUE(id.ok()) << id.status();
+    if (!id.ok()) return std::vector<at::Tensor>{};
+    for (int w = 0; w < workers; ++w) cluster.StartWorker("w" + std::to_string(w), {"--job", *id});
+    StatusOr<v1::JobStatus> st = cluster.WaitFor(
+        *id,
+        [](const v1::JobStatus& s) {
+          return s.state() == v1::JOB_SUCCEEDED || s.state() == v1::JOB_FAILED ||
+                 s.state() == v1::JOB_CANCELLED;
+        },
+        400);
+    EXPECT_TRUE(st.ok() && st->state() == v1::JOB_SUCCEEDED)
+        << (st.ok() ? st->message() : st.status().ToString());
+    for (int w = 0; w < workers; ++w) {
+      EXPECT_EQ(cluster.worker("w" + std::to_string(w))->Wait(60), 0);
+    }
+    return params_of(cluster.final_state_dir() + "/rank-0.nck");
+  };
+
+  const std::vector<at::Tensor> expected = params_of(*local);
+  ASSERT_FALSE(expected.empty());
+  const std::vector<at::Tensor> after_resume = params_of(*resumed);
+  const std::vector<at::Tensor> one = run_job(1);
+  const std::vector<at::Tensor> two = run_job(2);
+  ASSERT_EQ(one.size(), expected.size());
+  ASSERT_EQ(two.size(), expected.size());
+  ASSERT_EQ(after_resume.size(), expected.size());
+  for (size_t i = 0; i < expected.size(); ++i) {
+    EXPECT_TRUE(at::equal(one[i], expected[i])) << "parameter " << i << " of the one-worker job";
+    EXPECT_TRUE(at::equal(after_resume[i], expected[i])) << "parameter " << i << " after resume";
+  }
+  std::unique_ptr<DataParallelModel> initial = MakeModel(config, Method::kFeatNet);
+  ASSERT_NE(initial, nullptr);
+  const double moved = MaxDiff(Params(*initial), expected);
+  const double two_diff = MaxDiff(two, expected);
+  std::printf("one loop: training moved %.3g; |two workers - local| = %.3g\n", moved, two_diff);
+  EXPECT_GT(moved, 1e-4);
+  EXPECT_LT(two_diff, 1e-5);
 }
 
 }  // namespace

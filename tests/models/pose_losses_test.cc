@@ -146,15 +146,16 @@ TEST(PoseLossesTest, EstimateRecoversTheTruthAndSkipsUnusablePairs) {
   StatusOr<at::Tensor> l = PoseLossPerPair(*p, Batch({Pose(0.5, 0, 2, 0, 0.1, 0), T, T}), 10.0,
                                            LossReduction::kSum);
   ASSERT_TRUE(l.ok());
-  at::Tensor loss = MeanOverUsable(*l, usable);
-  EXPECT_NEAR(loss.item<double>(), (*l)[0].item<double>() / 2, 1e-12);
+  at::Tensor loss = MeanOverPairs(*l, usable);
+  // Pairs 0 and 2 count (2's estimate is exact: loss 0), pair 1 as 0, over all three pairs.
+  EXPECT_NEAR(loss.item<double>(), ((*l)[0].item<double>() + (*l)[2].item<double>()) / 3, 1e-12);
   loss.backward();
   EXPECT_TRUE(testing::AllFinite(src_g.grad()));
   EXPECT_EQ(src_g.grad()[1].abs().sum().item<double>(), 0.0);
   EXPECT_GT(src_g.grad()[0].abs().sum().item<double>(), 0.0);
   // No usable pair: a zero loss.
   at::Tensor none = at::zeros({3}, at::TensorOptions().dtype(at::kBool));
-  EXPECT_EQ(MeanOverUsable(*l, none).item<double>(), 0.0);
+  EXPECT_EQ(MeanOverPairs(*l, none).item<double>(), 0.0);
 }
 
 
