@@ -1,6 +1,7 @@
 // PairTrainingModel: one training stage of a learned method of Table 1 as a
-// DataParallelModel, so that noctua-worker trains the same networks, losses and optimiser as
-// `noctua train --local` (StageTrainer), on the pairs its shard names.
+// DataParallelModel: what `noctua train --local` and every noctua-worker rank train through
+// the one training loop (training_loop.h), with StageTrainer's networks, losses and optimiser,
+// on the pairs each step names.
 //
 // Sample ids are indices into the manifest's train split (0 .. train.size() - 1); a job's
 // num_samples must not exceed it. Pairs are read on demand (PairLoader::Read) with the SGBM
