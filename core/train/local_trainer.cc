@@ -1,6 +1,8 @@
 #include "core/train/local_trainer.h"
 
+#include <algorithm>
 #include <chrono>
+#include <iterator>
 #include <cmath>
 #include <fstream>
 #include <optional>
@@ -76,10 +78,9 @@ StatusOr<PathErrorSummary> Validate(ModelBundle& bundle, PairLoader& loader,
   return acc.Summary();
 }
 
-// Step values that describe the batch rather than a loss term.
 bool IsStepStatistic(const std::string& name) {
-  return name == "total" || name == "usable" || name == "inliers" || name == "supervised" ||
-         name == kHasGradientValue;
+  return std::find(std::begin(kPairStepStatistics), std::end(kPairStepStatistics), name) !=
+         std::end(kPairStepStatistics);
 }
 
 nlohmann::json SummaryJson(const PathErrorSummary& s) {

@@ -24,8 +24,9 @@
 namespace noctua {
 namespace {
 
-// The losses a stage reports, in a fixed order (LossNames must not change between calls).
-std::vector<std::string> StageLossNames(const TrainingStage& stage) {
+// The values a stage reports, in a fixed order (LossNames must not change between calls):
+// its loss terms, then the statistics of the batch.
+std::vector<std::string> StageLossNames(const TrainingStage& stage, bool transnet_warmup) {
   std::vector<std::string> names;
   const LossSet& l = stage.losses;
   if (l.style) names.push_back("style");
@@ -33,11 +34,8 @@ std::vector<std::string> StageLossNames(const TrainingStage& stage) {
   if (l.surf) names.push_back("surf");
   if (l.keypoint) names.push_back("keypoint");
   if (l.pose) names.push_back("pose");
-  names.push_back("total");
-  names.push_back("usable");  // fraction of the micro-batch's pairs with enough inliers
-  names.push_back("inliers");
-  names.push_back("supervised");
-  names.push_back(kHasGradientValue);
+  if (transnet_warmup) names.push_back("transnet_warmup");
+  for (const char* statistic : kPairStepStatistics) names.push_back(statistic);
   return names;
 }
 
@@ -58,10 +56,7 @@ class StagePairTrainingModel final : public PairTrainingModel {
 
   Status Init() {
     NOCTUA_ASSIGN_OR_RETURN(trainer_, StageTrainer::Create(&bundle_, stage_, config_));
-    loss_names_ = StageLossNames(trainer_->stage_info());
-    if (trainer_->HasTransNetWarmup()) {
-      loss_names_.insert(loss_names_.end() - 5, "transnet_warmup");
-    }
+    loss_names_ = StageLossNames(trainer_->stage_info(), trainer_->HasTransNetWarmup());
     return Status::Ok();
   }
 

@@ -22,6 +22,7 @@
 #include "core/config/config.h"
 #include "core/models/method_registry.h"
 #include "core/train/model_bundle.h"
+#include "core/train/training_loop.h"
 #include "core/train/train_step.h"
 #include "core/util/status.h"
 
@@ -40,6 +41,12 @@ struct PairTrainingModelOptions {
   int64_t holdout_last = 0;
   std::string checkpoint_note = "noctua-worker";  // recorded in every checkpoint it saves
 };
+
+// The step values that describe the batch rather than a loss term, after the terms in
+// LossNames(): the total loss, the share of usable pairs, the pose and keypoint losses'
+// matches per pair, and whether the micro-batch produced a gradient.
+inline constexpr const char* kPairStepStatistics[] = {"total", "usable", "inliers", "supervised",
+                                                      kHasGradientValue};
 
 // A DataParallelModel whose networks the caller can also read (to validate between steps).
 class PairTrainingModel : public DataParallelModel {
