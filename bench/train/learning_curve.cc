@@ -137,8 +137,10 @@ nlohmann::json Diagnose(ModelBundle& bundle, const PairBatch& b, const NoctuaCon
   const StereoCalibration c = *BatchCalibration(b.calibration);
   const StereoCamera camera =
       *StereoCamera::Create(c, config.camera.min_depth, config.camera.max_depth);
-  PairForward f = *ForwardPair(bundle, b.source_left.narrow(0, 0, 1),
-                               b.target_left.narrow(0, 0, 1), true);
+  // The loader's batch is on the CPU; every tensor below lives where the networks do.
+  const at::Device dev = bundle.device;
+  PairForward f = *ForwardPair(bundle, b.source_left.narrow(0, 0, 1).to(dev),
+                               b.target_left.narrow(0, 0, 1).to(dev), true);
   nlohmann::json j;
   // RMS of each block of the dense descriptor (relu1_2, relu2_2, relu3_3, relu4_3).
   const int64_t blocks[] = {64, 128, 256, 512};
@@ -151,10 +153,10 @@ nlohmann::json Diagnose(ModelBundle& bundle, const PairBatch& b, const NoctuaCon
   at::Tensor zncc = *DenseZncc(f.source.keypoint_descriptors, f.target.descriptors);  // 1 N M
   const int64_t W = f.target.descriptors.size(3), H = f.target.descriptors.size(2);
   at::Tensor p = at::softmax(zncc * config.train.match_temperature, 2);
-  StereoPoints sp = *BackProjectKeypoints(f.source.keypoints, b.source_disparity.narrow(0, 0, 1),
-                                          camera);
+  StereoPoints sp = *BackProjectKeypoints(f.source.keypoints,
+                                          b.source_disparity.narrow(0, 0, 1).to(dev), camera);
   at::Tensor gt = ProjectPoints(
-      TransformPoints(b.T_ts.narrow(0, 0, 1).to(at::kFloat), sp.points), c);  // 1 N 2
+      TransformPoints(b.T_ts.narrow(0, 0, 1).to(dev, at::kFloat), sp.points), c);  // 1 N 2
   at::Tensor coords = PixelCoordinates(H, W, zncc.options());
   at::Tensor soft = at::matmul(p, coords);
   at::Tensor hard = coords.index_select(0, std::get<1>(zncc.max(2)).squeeze(0)).unsqueeze(0);

@@ -48,6 +48,10 @@ for w, n in want_pairs.items():
 report = open(os.path.join(r, "report.md")).read()
 for row in ["TransNet <- FeatNet", "TransNet + FeatNet", "SumLog-E", "MLP-E", "SURF", "SIFT (extra)"]:
     assert ("| " + row + " |") in report, row
+# The zero-motion row closes each world's overall table: never a failure, never inliers.
+zero = [l for l in report.splitlines() if l.startswith("| Zero motion (identity pose) |")]
+assert len(zero) >= 2 and all(l.split("|")[8].strip() == "-" and l.split("|")[10].strip() == "0"
+                              for l in zero), zero
 for p in ["cdf-A.png", "cdf-B.png", "loss-curves.png", "summary.json"]:
     assert os.path.getsize(os.path.join(r, p)) > 1000, p
 figs = [f for f in os.listdir(os.path.join(r, "figures")) if f.endswith(".png")]

@@ -9,6 +9,7 @@ and 2 deg) over the first N test pairs (all by default), as noctua eval reports 
 method: a row of Table 1 that is not below these numbers has not learned to localize.
 dx, dy are the vehicle-frame translation and dtheta its yaw (for the identity estimate the
 error xi = log(T_gt_v) has these as its x, y and yaw to first order).
+tools/results/report.py imports test_motions() for its zero-motion rows.
 """
 import json
 import math
@@ -18,26 +19,33 @@ import sys
 import numpy as np
 
 
+def test_motions(world):
+    """{sample id: (x m, y m, yaw deg)} of every test pair, in manifest order: the vehicle-frame
+    motion, which is the identity estimate's error."""
+    T_sv = np.array(json.load(open(os.path.join(world, "calibration.json")))["T_sv"]).reshape(4, 4)
+    T_vs = np.linalg.inv(T_sv)
+    motions = {}
+    with open(os.path.join(world, "manifest.txt")) as f:
+        for line in f:
+            if not line.startswith("test,"):
+                continue
+            r = line.strip().split(",")
+            T_ts = np.array([float(v) for v in r[6:22]]).reshape(4, 4)  # camera frame, p_t = T p_s
+            T_v = T_vs @ T_ts @ T_sv
+            motions[int(r[1])] = (T_v[0, 3], T_v[1, 3],
+                                  math.degrees(math.atan2(T_v[1, 0], T_v[0, 0])))
+    return motions
+
+
 def main():
     world = sys.argv[1]
     n = int(sys.argv[2]) if len(sys.argv) > 2 else 0
-    T_sv = np.array(json.load(open(os.path.join(world, "calibration.json")))["T_sv"]).reshape(4, 4)
-    rows = [l.strip().split(",") for l in open(os.path.join(world, "manifest.txt"))
-            if l.startswith("test,")]
+    rows = list(test_motions(world).values())
     rows = rows[:n] if n > 0 else rows
-    dx, dy, dth, ok = [], [], [], 0
-    for r in rows:
-        T_ts = np.array([float(v) for v in r[6:22]]).reshape(4, 4)  # camera frame, p_t = T p_s
-        T_v = np.linalg.inv(T_sv) @ T_ts @ T_sv
-        x, y = T_v[0, 3], T_v[1, 3]
-        yaw = math.degrees(math.atan2(T_v[1, 0], T_v[0, 0]))
-        dx.append(x)
-        dy.append(y)
-        dth.append(yaw)
-        ok += math.hypot(x, y) <= 0.25 and abs(yaw) <= 2.0
-    rms = lambda a: math.sqrt(sum(v * v for v in a) / len(a))
-    print(f"{world}: {len(rows)} test pairs, identity pose: dx {rms(dx):.3f} m, dy {rms(dy):.3f} m, "
-          f"dtheta {rms(dth):.2f} deg, success {100 * ok / len(rows):.1f}%")
+    ok = sum(1 for x, y, yaw in rows if math.hypot(x, y) <= 0.25 and abs(yaw) <= 2.0)
+    rms = lambda i: math.sqrt(sum(r[i] ** 2 for r in rows) / len(rows))
+    print(f"{world}: {len(rows)} test pairs, identity pose: dx {rms(0):.3f} m, dy {rms(1):.3f} m, "
+          f"dtheta {rms(2):.2f} deg, success {100 * ok / len(rows):.1f}%")
 
 
 if __name__ == "__main__":

@@ -9,6 +9,11 @@ RESULTS/train/<method>/train_log.jsonl; writes into RESULTS:
   cdf-<world>.png   error distributions: fraction of pairs within a translation / yaw error
                     (failures never count as within), one curve per method
   loss-curves.png   the training loss of every trained method, per stage (moving average)
+  validation-curves.png  validation success and median |dx| of every trained method against
+                    optimiser step and seconds (where its log holds validations)
+Each world's tables end with the zero-motion row (the identity pose for every evaluated pair,
+tools/results/identity_baseline.py) where RESULTS/world-<world> holds the manifest and
+calibration: a learned row that is not far above it has not learned to localize.
 Pictures need matplotlib; without it the tables are still written (and that is said).
 """
 import argparse
@@ -16,6 +21,9 @@ import json
 import math
 import os
 import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from identity_baseline import test_motions  # noqa: E402
 
 ORDER = ["transnet", "featnet", "transnet-after-featnet", "joint", "surf", "transnet-surf",
          "sumlog", "sumlog-e", "mlp-e", "sift", "orb", "xfeat", "xfeat-lighterglue"]
@@ -29,6 +37,7 @@ DARKNESS = ["day", "dusk", "night", "deep night"]
 WORLDS = {"A": "world A (held-out runs of the training world)",
           "B": "world B (never trained on: generalization)"}
 SUCCESS = "within 0.25 m and 2 deg"
+ZERO_MOTION = "Zero motion (identity pose)"
 
 
 def load_evals(results):
@@ -64,6 +73,39 @@ def load_train_log(results, method):
     return {"steps": steps, "validations": validations}
 
 
+def zero_motion(results, evals):
+    """{world: {"overall": summary, "by_darkness": {d: summary}}} of the identity estimate over
+    the pairs the methods were evaluated on (ids and darkness from one evaluation), in the
+    summary keys of noctua eval; worlds whose manifest is not under RESULTS are left out."""
+    out = {}
+    for world in WORLDS:
+        ev = next((e for (w, _), e in sorted(evals.items()) if w == world), None)
+        wdir = os.path.join(results, f"world-{world}")
+        if ev is None or not os.path.exists(os.path.join(wdir, "manifest.txt")):
+            continue
+        motions = test_motions(wdir)
+        groups = {}
+        for p in ev["pairs"]:
+            if p["sample_id"] not in motions:
+                raise ValueError(f"{wdir}: evaluated pair {p['sample_id']} is not a test pair")
+            m = motions[p["sample_id"]]
+            groups.setdefault("overall", []).append(m)
+            groups.setdefault(p["darkness"], []).append(m)
+
+        def summary(ms):
+            rms = lambda i: math.sqrt(sum(m[i] ** 2 for m in ms) / len(ms))
+            med = lambda i: sorted(abs(m[i]) for m in ms)[len(ms) // 2] if len(ms) % 2 else \
+                sum(sorted(abs(m[i]) for m in ms)[len(ms) // 2 - 1:len(ms) // 2 + 1]) / 2
+            ok = sum(1 for x, y, yaw in ms if math.hypot(x, y) <= 0.25 and abs(yaw) <= 2.0)
+            return {"pairs": len(ms), "localized": len(ms), "failed": 0, "mean_inliers": None,
+                    "rms_dx_m": rms(0), "median_abs_dx_m": med(0), "rms_dy_m": rms(1),
+                    "median_abs_dy_m": med(1), "rms_dtheta_deg": rms(2),
+                    "median_abs_dtheta_deg": med(2), "success_rate": ok / len(ms)}
+        out[world] = {"overall": summary(groups.pop("overall")),
+                      "by_darkness": {d: summary(ms) for d, ms in groups.items()}}
+    return out
+
+
 def fmt(v, digits):
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}f}"
 
@@ -86,7 +128,8 @@ HEADER = ("| method | dx (m) | med dx | dy (m) | med dy | dθ (deg) | med dθ | 
           "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n")
 
 
-def tables(evals):
+def tables(evals, zero=None):
+    zero = zero or {}
     text = []
     for world, title in WORLDS.items():
         present = [m for m in ORDER if (world, m) in evals]
@@ -97,6 +140,8 @@ def tables(evals):
             cells = row_cells(evals[(world, m)]["overall"])
             if cells:
                 text.append(f"| {ROW[m]} | " + " | ".join(cells) + " |\n")
+        if world in zero:
+            text.append(f"| {ZERO_MOTION} | " + " | ".join(row_cells(zero[world]["overall"])) + " |\n")
         text.append("\n")
         for d in DARKNESS:
             rows = []
@@ -104,6 +149,9 @@ def tables(evals):
                 cells = row_cells(evals[(world, m)].get("by_darkness", {}).get(d))
                 if cells:
                     rows.append(f"| {ROW[m]} | " + " | ".join(cells) + " |\n")
+            z = zero.get(world, {}).get("by_darkness", {}).get(d)
+            if rows and z:
+                rows.append(f"| {ZERO_MOTION} | " + " | ".join(row_cells(z)) + " |\n")
             if rows:
                 text.append(f"### {title}: {d}\n\n" + HEADER + "".join(rows) + "\n")
     return "".join(text)
@@ -201,6 +249,42 @@ def loss_picture(results, logs, plt):
     return [path]
 
 
+def validation_picture(results, logs, plt):
+    """Validation success and median |dx| against optimiser step and against seconds, one
+    curve per trained method (the last stage of each: the one its evaluation uses)."""
+    curves = {}
+    for m in ORDER:
+        vals = logs.get(m, {}).get("validations", [])
+        if vals:
+            last = max(v["stage"] for v in vals)
+            curves[m] = [v for v in vals if v["stage"] == last]
+    if not curves:
+        return []
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), squeeze=False)
+    for m, vals in curves.items():
+        for col, xkey in enumerate(["step", "seconds"]):
+            xs = [v[xkey] for v in vals]
+            axes[0][col].plot(xs, [100 * v["validation"]["success_rate"] for v in vals],
+                              marker="o", markersize=3, label=ROW[m])
+            # A validation that localized nothing has no median error: a gap, not a zero.
+            med = [v["validation"]["median_abs_dx"] if v["validation"]["localized"] else math.nan
+                   for v in vals]
+            axes[1][col].plot(xs, med,
+                              marker="o", markersize=3, label=ROW[m])
+    for col, xlabel in enumerate(["optimiser step", "training seconds"]):
+        axes[0][col].set_ylabel(f"validation success (%, {SUCCESS})")
+        axes[1][col].set_ylabel("validation median |dx| (m, localized pairs)")
+        for row in (0, 1):
+            axes[row][col].set_xlabel(xlabel)
+            axes[row][col].grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    path = os.path.join(results, "validation-curves.png")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return [path]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--results", required=True, help="the --out directory of tools/results/run.sh")
@@ -216,7 +300,9 @@ def main():
         print(f"report: no evaluations under {args.results}/eval", file=sys.stderr)
         return 1
     train_md, logs = training_table(args.results)
+    zero = zero_motion(args.results, evals)
     summary = {f"{w}/{m}": {k: v for k, v in e.items() if k != "pairs"} for (w, m), e in evals.items()}
+    summary.update({f"{w}/zero-motion": z for w, z in zero.items()})
     with open(os.path.join(args.results, "summary.json"), "w") as f:
         json.dump({"scale": args.scale, "steps_per_stage": args.steps, "batch": args.batch,
                    "device": args.device, "evaluations": summary}, f, indent=1)
@@ -227,7 +313,8 @@ def main():
             import matplotlib
             matplotlib.use("Agg")
             import matplotlib.pyplot as plt
-            pictures = cdf_pictures(args.results, evals, plt) + loss_picture(args.results, logs, plt)
+            pictures = (cdf_pictures(args.results, evals, plt) + loss_picture(args.results, logs, plt) +
+                        validation_picture(args.results, logs, plt))
         except ImportError:
             note = "(no matplotlib here: pictures not drawn)\n\n"
     with open(os.path.join(args.results, "report.md"), "w") as f:
@@ -236,7 +323,7 @@ def main():
         f.write(f"RMS and median absolute errors over localized pairs (\"-\": none was "
                 f"localized); success = {SUCCESS}; a failure is a pair "
                 "without a pose.\n\n" + note)
-        f.write(tables(evals))
+        f.write(tables(evals, zero))
         if train_md:
             f.write("### Training\n\n" + train_md + "\n")
         for p in pictures:
