@@ -132,9 +132,18 @@ struct LoaderOptions {
   bool load_right = false;   // also yield the right images
   int64_t seed = 0;
   std::string disparity_cache;  // directory of the SGBM cache; empty: no cache
+  // Whether a trainer reads the next micro-batch on a background thread while the current one
+  // trains (core/train/batch_prefetcher.h): "on", "off", or "auto": on when training on a
+  // GPU, off on the CPU, where the read competes with the step for the same cores
+  // (docs/training.md, "Read-ahead").
+  std::string read_ahead = "auto";
 
   Status Validate() const {
     if (batch_size < 1) return InvalidArgumentError("data.loader.batch_size: must be >= 1");
+    if (read_ahead != "auto" && read_ahead != "on" && read_ahead != "off") {
+      return InvalidArgumentError("data.loader.read_ahead: '" + read_ahead +
+                                  "' is not auto, on or off");
+    }
     if (workers < 0) return InvalidArgumentError("data.loader.workers: must be >= 0");
     if (prefetch_batches < 1) {
       return InvalidArgumentError("data.loader.prefetch_batches: must be >= 1");
@@ -150,6 +159,9 @@ struct LoaderOptions {
     v.Field("load_right", load_right, "also load the right images");
     v.Field("seed", seed, "shuffle seed");
     v.Field("disparity_cache", disparity_cache, "SGBM cache directory (empty: none)");
+    v.Field("read_ahead", read_ahead,
+            "train: read the next micro-batch during the current one (auto: on a GPU only, on, "
+            "off)");
   }
 };
 

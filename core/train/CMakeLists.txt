@@ -10,7 +10,7 @@ if(NOCTUA_WITH_TORCH)
 
   # The networks of a method, its training stages and the local training loop.
   add_library(noctua_train model_bundle.cc training_step.cc training_loop.cc pair_inference.cc local_trainer.cc
-              pair_training_model.cc figure.cc tensor_mat.cc)
+              pair_training_model.cc batch_prefetcher.cc figure.cc tensor_mat.cc)
   target_link_libraries(noctua_train
     PUBLIC noctua_checkpoint noctua_models noctua_features noctua_features_torch noctua_data_torch
            noctua_config

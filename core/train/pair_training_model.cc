@@ -13,6 +13,7 @@
 #include "core/data/sha256.h"
 #include "core/data/utias_layout.h"
 #include "core/models/device_name.h"
+#include "core/train/batch_prefetcher.h"
 #include "core/train/checkpoint.h"
 #include "core/train/model_bundle.h"
 #include "core/train/module_state.h"
@@ -49,10 +50,13 @@ class StagePairTrainingModel final : public PairTrainingModel {
         config_(std::move(config)),
         bundle_(std::move(bundle)),
         reader_(std::move(reader)),
+        prefetcher_([r = reader_.get()](const std::vector<size_t>& i) { return r->Read(i); }),
         manifest_hash_(std::move(manifest_hash)),
         num_samples_(num_samples),
         note_(std::move(note)),
-        config_json_(WriteJsonFields(config_)) {}
+        config_json_(WriteJsonFields(config_)),
+        read_ahead_(config_.data.loader.read_ahead == "on" ||
+                    (config_.data.loader.read_ahead == "auto" && bundle_.device.is_cuda())) {}
 
   Status Init() {
     NOCTUA_ASSIGN_OR_RETURN(trainer_, StageTrainer::Create(&bundle_, stage_, config_));
@@ -86,18 +90,8 @@ class StagePairTrainingModel final : public PairTrainingModel {
   StatusOr<std::map<std::string, double>> ForwardBackward(const std::vector<int64_t>& ids,
                                                           double loss_scale) override {
     if (ids.empty()) return InvalidArgumentError("ForwardBackward: an empty micro-batch");
-    std::vector<size_t> indices;
-    indices.reserve(ids.size());
-    for (int64_t id : ids) {
-      if (id < 0 || id >= num_samples_) {
-        return OutOfRangeError(fmt::format(
-            "sample id {}: the manifest's train split has {} pairs to train on (job num_samples "
-            "too large?)",
-            id, num_samples_));
-      }
-      indices.push_back(static_cast<size_t>(id));
-    }
-    NOCTUA_ASSIGN_OR_RETURN(PairBatch batch, reader_->Read(indices));
+    NOCTUA_ASSIGN_OR_RETURN(std::vector<size_t> indices, Indices(ids));
+    NOCTUA_ASSIGN_OR_RETURN(PairBatch batch, prefetcher_.Take(indices));
     NOCTUA_ASSIGN_OR_RETURN(StepLosses l,
                             trainer_->ForwardBackward(batch, pose_enabled_, loss_scale));
     std::map<std::string, double> out;
@@ -109,6 +103,13 @@ class StagePairTrainingModel final : public PairTrainingModel {
     out["supervised"] = l.mean_supervised;
     out[kHasGradientValue] = l.has_gradient ? 1.0 : 0.0;
     return out;
+  }
+
+  void Prefetch(const std::vector<int64_t>& ids) override {
+    if (!read_ahead_) return;
+    StatusOr<std::vector<size_t>> indices = Indices(ids);
+    if (indices.ok() && !indices->empty()) prefetcher_.Hint(*std::move(indices));
+    // A bad id is reported by the ForwardBackward that asks for it.
   }
 
   Status OptimizerStep() override {
@@ -154,15 +155,32 @@ class StagePairTrainingModel final : public PairTrainingModel {
   }
 
  private:
+  StatusOr<std::vector<size_t>> Indices(const std::vector<int64_t>& ids) const {
+    std::vector<size_t> indices;
+    indices.reserve(ids.size());
+    for (int64_t id : ids) {
+      if (id < 0 || id >= num_samples_) {
+        return OutOfRangeError(fmt::format(
+            "sample id {}: the manifest's train split has {} pairs to train on (job num_samples "
+            "too large?)",
+            id, num_samples_));
+      }
+      indices.push_back(static_cast<size_t>(id));
+    }
+    return indices;
+  }
+
   const Method method_;
   const int stage_;
   const NoctuaConfig config_;
   ModelBundle bundle_;
   std::unique_ptr<PairLoader> reader_;
+  BatchPrefetcher prefetcher_;  // reads through reader_; destroyed before it
   const std::string manifest_hash_;
   const int64_t num_samples_;
   const std::string note_;
   const std::string config_json_;
+  const bool read_ahead_;  // data.loader.read_ahead for this device
   std::unique_ptr<StageTrainer> trainer_;
   std::vector<std::string> loss_names_;
   bool pose_enabled_ = true;

@@ -4,8 +4,10 @@
 // on the pairs each step names.
 //
 // Sample ids are indices into the manifest's train split (0 .. train.size() - 1); a job's
-// num_samples must not exceed it. Pairs are read on demand (PairLoader::Read) with the SGBM
-// disparity cache of data.loader.disparity_cache. A two-stage method (transnet-after-featnet)
+// num_samples must not exceed it. Pairs are read with PairLoader::Read and the SGBM
+// disparity cache of data.loader.disparity_cache, on one background thread for the
+// micro-batches the loop hints (Prefetch; batch_prefetcher.h) where data.loader.read_ahead
+// says so (by default on a GPU), else on demand. A two-stage method (transnet-after-featnet)
 // trains one stage per job: stage 1 starts from the stage-0 job's checkpoint (init_checkpoint).
 //
 // Besides the stage's losses, "total" and "usable" (the share of the micro-batch's pairs with

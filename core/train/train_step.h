@@ -55,6 +55,10 @@ class DataParallelModel {
 
   virtual StatusOr<std::map<std::string, double>> ForwardBackward(
       const std::vector<int64_t>& sample_ids, double loss_scale) = 0;
+  // A hint: ForwardBackward will be called with `sample_ids` after the calls already hinted
+  // (the training loop hints each micro-batch one ahead). A model that reads its data may
+  // start reading them; a hint never changes what ForwardBackward computes. Default: ignored.
+  virtual void Prefetch(const std::vector<int64_t>& sample_ids) {}
   virtual Status OptimizerStep() = 0;
   virtual void ZeroGrad() = 0;
 

@@ -15,6 +15,17 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
+// The micro-batch this rank trains after micro-batch k of steps[s], within this epoch and the
+// `steps_left` steps the loop may still take (steps[s] the first of them); null if none.
+const std::vector<int64_t>* NextMicroBatch(const std::vector<PlannedStep>& steps, size_t s,
+                                           size_t k, int64_t steps_left) {
+  if (k + 1 < steps[s].micro_batches.size()) return &steps[s].micro_batches[k + 1];
+  for (size_t j = s + 1; j < steps.size() && static_cast<int64_t>(j - s) < steps_left; ++j) {
+    if (!steps[j].micro_batches.empty()) return &steps[j].micro_batches.front();
+  }
+  return nullptr;
+}
+
 }  // namespace
 
 std::vector<std::vector<int64_t>> SplitMicroBatches(const std::vector<int64_t>& ids,
@@ -95,7 +106,9 @@ TrainingLoopResult RunTrainingLoop(DataParallelModel& model, StepPlan& plan,
     }
     StatusOr<std::vector<PlannedStep>> steps = plan.Epoch(epoch, global_step - epoch * spe);
     if (!steps.ok()) return failed(Part::kPlan, steps.status());
-    for (const PlannedStep& planned : *steps) {
+    bool current_hinted = false;  // the model was told of the micro-batch about to train
+    for (size_t si = 0; si < steps->size(); ++si) {
+      const PlannedStep& planned = (*steps)[si];
       if (global_step >= stop) break;
       if (options.interrupted && options.interrupted()) {
         result.end = End::kInterrupted;
@@ -114,6 +127,12 @@ TrainingLoopResult RunTrainingLoop(DataParallelModel& model, StepPlan& plan,
         if (options.on_micro_batch) {
           options.on_micro_batch(epoch, planned, global_step + 1, static_cast<int>(k));
         }
+        // Hints run one micro-batch ahead, so the model can read the next while this one
+        // trains.
+        if (!current_hinted) model.Prefetch(part);
+        const std::vector<int64_t>* next = NextMicroBatch(*steps, si, k, stop - global_step);
+        if (next != nullptr) model.Prefetch(*next);
+        current_hinted = next != nullptr;
         if (k + 1 == micro_batches) collective.BeforeFinalBackward();
         const double w =
             static_cast<double>(part.size()) / static_cast<double>(planned.global_count);

@@ -10,7 +10,7 @@
 //   CheckpointSink  where checkpoints go: local files, or a commit to the coordinator
 //
 // One step: ZeroGrad; ForwardBackward for each micro-batch with loss_scale |micro| / |global
-// batch| (Collective::BeforeFinalBackward before the last, so that gradient buckets can be
+// batch|, each micro-batch hinted to the model (Prefetch) one ahead, across steps of an epoch (Collective::BeforeFinalBackward before the last, so that gradient buckets can be
 // reduced during it); ReduceGradients; ReduceValues (each step value weighted by its
 // micro-batch's share, summed over ranks: the global batch's means); OptimizerStep, unless the
 // model reports a "has_gradient" value and it is 0 for the whole global batch (no pair had

@@ -2,7 +2,7 @@ if(NOCTUA_WITH_TORCH)
   noctua_add_test(train_state_test SOURCES checkpoint_test.cc module_state_test.cc
     LIBS noctua_checkpoint)
   noctua_add_test(training_test
-    SOURCES training_test.cc pair_training_model_test.cc
+    SOURCES training_test.cc pair_training_model_test.cc batch_prefetcher_test.cc
             ${PROJECT_SOURCE_DIR}/tests/support/tiny_dataset.cc
     LIBS noctua_train noctua_localize noctua_synth
     TIMEOUT 600)

@@ -9,6 +9,7 @@
 #include <ATen/Parallel.h>
 #include <gtest/gtest.h>
 
+#include "core/train/training_loop.h"
 #include "tests/support/tiny_dataset.h"
 
 namespace noctua {
@@ -109,6 +110,48 @@ TEST(PairTrainingModelTest, TheGradientOfAStepDoesNotDependOnItsMicroBatchSplit)
   EXPECT_LT(d_halves, 1e-5);
   EXPECT_LT(d_singles, 1e-5);
   at::globalContext().setUserEnabledMkldnn(mkldnn);
+}
+
+class NoCheckpoints final : public CheckpointSink {
+ public:
+  StatusOr<bool> Save(DataParallelModel&, const CheckpointPoint&, bool) override { return false; }
+};
+
+TEST(PairTrainingModelTest, ReadingAheadChangesWhenPairsAreReadNotWhatTheStepsCompute) {
+  at::set_num_threads(1);
+  const testing::TinyDataset& data = testing::GetTinyDataset();
+  std::vector<std::vector<at::Tensor>> trained;
+  for (const char* read_ahead : {"on", "off"}) {
+    NoctuaConfig config = data.config;
+    config.train.keypoint_only_epochs = 0;
+    config.train.min_inliers = 3;
+    config.data.loader.read_ahead = read_ahead;
+    PairTrainingModelOptions o;
+    o.data_dir = data.root;
+    o.manifest = data.manifest;
+    o.seed = 5;
+    StatusOr<std::unique_ptr<PairTrainingModel>> made =
+        CreatePairTrainingModel(Method::kFeatNet, config, o);
+    ASSERT_TRUE(made.ok()) << made.status();
+    // Batches of 4 in micro-batches of 2: hints within a step and across steps.
+    const TrainSchedule schedule{(*made)->num_samples(), 4, 1};
+    ScheduleStepPlan plan(schedule, /*seed=*/7, /*world_size=*/1, /*rank=*/0,
+                          /*micro_batch_size=*/2);
+    Collective none;
+    NoCheckpoints sink;
+    TrainingLoopOptions lo;
+    lo.steps_per_epoch = schedule.steps_per_epoch();
+    lo.stop_after = 3;
+    const TrainingLoopResult r = RunTrainingLoop(**made, plan, none, sink, lo);
+    ASSERT_EQ(r.end, TrainingLoopResult::End::kFinished) << r.status;
+    std::vector<at::Tensor> params;
+    for (const at::Tensor& p : (*made)->parameters()) params.push_back(p.detach().clone());
+    trained.push_back(std::move(params));
+  }
+  ASSERT_EQ(trained[0].size(), trained[1].size());
+  for (size_t i = 0; i < trained[0].size(); ++i) {
+    EXPECT_TRUE(at::equal(trained[0][i], trained[1][i])) << "parameter " << i;
+  }
 }
 
 }  // namespace

@@ -60,6 +60,8 @@ TEST(ConfigTest, ParsesAndValidatesNamingTheField) {
       {R"({"inference": {"match_weights": "scores2"}})",
        "inference.match_weights: must be scores, zncc or uniform"},
       {R"({"camera": {"calibration": {"fu": null}}})", "camera.calibration.fu: expected a number, got null"},
+      {R"({"data": {"loader": {"read_ahead": "yes"}}})",
+       "data.loader.read_ahead: 'yes' is not auto, on or off"},
   };
   for (const Case& c : cases) {
     StatusOr<NoctuaConfig> r = ParseConfig(c.json, "c.json");
