@@ -186,9 +186,19 @@ struct DenseSurfOptions {
   double detector_weight = 1.0;
   double descriptor_weight = 1.0;
   double detector_gain = 100.0;
+  // What TransNet's output for the night image is compared with: "target", the night image
+  // itself (aligned pixel for pixel: the term keeps what SURF detects while the style loss
+  // changes the appearance, as Porav et al.'s input / reconstruction form does), or "source",
+  // the day image of the pair, taken at another pose: misaligned, so the L1 prefers an image
+  // without structure (docs/surf.md); kept to reproduce the runs before 2026-12-22.
+  std::string reference = "target";
 
   Status Validate() const {
     if (detector_sizes.empty()) return InvalidArgumentError("dense_surf.detector_sizes: empty");
+    if (reference != "target" && reference != "source") {
+      return InvalidArgumentError("dense_surf.reference: '" + reference +
+                                  "' is not target or source");
+    }
     for (int size : detector_sizes) {
       if (size < 9 || (size - 9) % 6 != 0) {
         return InvalidArgumentError(
@@ -214,6 +224,9 @@ struct DenseSurfOptions {
     v.Field("detector_weight", detector_weight, "weight of the detector-map L1 term");
     v.Field("descriptor_weight", descriptor_weight, "weight of the descriptor-map L1 term");
     v.Field("detector_gain", detector_gain, "det(H) maps are multiplied by this");
+    v.Field("reference", reference,
+            "TransNet + SURF compares its output with: target (the night input, aligned) or "
+            "source (the day image, misaligned)");
   }
 };
 

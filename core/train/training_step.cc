@@ -179,8 +179,10 @@ StatusOr<StepLosses> StageTrainer::ForwardBackward(const PairBatch& batch, bool 
   bf16.reset();
   if (L.surf) {
     if (!f.transformed.defined()) return FailedPreconditionError("the SURF loss needs TransNet");
-    NOCTUA_ASSIGN_OR_RETURN(DenseSurfLoss d,
-                            DenseSurfL1Loss(f.transformed, src, config_.features.dense_surf));
+    const DenseSurfOptions& surf = config_.features.dense_surf;
+    NOCTUA_ASSIGN_OR_RETURN(
+        DenseSurfLoss d,
+        DenseSurfL1Loss(f.transformed, surf.reference == "source" ? src : tgt, surf));
     total = total + w.surf * d.total;
     out.terms["surf"] = d.total.item<double>();
     any = true;

@@ -19,6 +19,7 @@
 #include "core/data/loader.h"
 #include "core/data/manifest.h"
 #include "core/data/utias_layout.h"
+#include "core/features/dense_surf_torch.h"
 #include "core/localize/evaluation.h"
 #include "core/localize/localizer.h"
 #include "core/localize/match_batcher.h"
@@ -149,6 +150,44 @@ TEST(TrainingModesTest, EveryModeStepsWithFiniteLossesAndMovesOnlyItsParameters)
 // TransNet's output and the target with its source's brightness and contrast (computed here
 // pixel by pixel in double), only TransNet moves (FeatNet's Adam state stays empty), and the
 // count survives a resume through the Adam state.
+// The TransNet + SURF term compares TransNet's output with the night input by default (pixel
+// for pixel aligned), with the day image only when asked: checked against DenseSurfL1Loss of
+// the output computed here.
+TEST(TrainingModesTest, TheSurfTermComparesWithTheNightInputUnlessTheDayImageIsAskedFor) {
+  for (const char* reference : {"target", "source"}) {
+    Fixture f = Load();
+    f.config.train.transnet_warmup_steps = 0;
+    f.config.features.dense_surf.reference = reference;
+    StatusOr<PairBatch> first = FirstTrainBatch(f, 2);
+    ASSERT_TRUE(first.ok()) << first.status();
+    const PairBatch& b = *first;
+    StatusOr<ModelBundle> bundle =
+        CreateModelBundle(Method::kTransNetSurf, f.config, at::kCPU, true, 3);
+    ASSERT_TRUE(bundle.ok()) << bundle.status();
+    auto t = StageTrainer::Create(&*bundle, 0, f.config);
+    ASSERT_TRUE(t.ok()) << t.status();
+    at::Tensor out;
+    {
+      torch::NoGradGuard ng;
+      bundle->SetTraining(true);
+      out = bundle->transnet->forward(b.target_left);
+    }
+    const at::Tensor& ref = std::string(reference) == "target" ? b.target_left : b.source_left;
+    StatusOr<DenseSurfLoss> want = DenseSurfL1Loss(out, ref, f.config.features.dense_surf);
+    ASSERT_TRUE(want.ok()) << want.status();
+    StatusOr<DenseSurfLoss> other = DenseSurfL1Loss(
+        out, std::string(reference) == "target" ? b.source_left : b.target_left,
+        f.config.features.dense_surf);
+    ASSERT_TRUE(other.ok()) << other.status();
+    (*t)->ZeroGrad();
+    StatusOr<StepLosses> l = (*t)->ForwardBackward(b, /*pose_enabled=*/false);
+    ASSERT_TRUE(l.ok()) << l.status();
+    const double got = l->terms.at("surf");
+    EXPECT_NEAR(got, want->total.item<double>(), 1e-4 * (1 + got)) << reference;
+    EXPECT_GT(std::abs(got - other->total.item<double>()), 1e-3) << reference;
+  }
+}
+
 TEST(TrainingModesTest, TransNetWarmupTeachesTheBrightnessMatchedTargetAndMovesOnlyTransNet) {
   Fixture f = Load();
   f.config.train.transnet_warmup_steps = 2;

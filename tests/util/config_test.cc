@@ -62,6 +62,8 @@ TEST(ConfigTest, ParsesAndValidatesNamingTheField) {
       {R"({"camera": {"calibration": {"fu": null}}})", "camera.calibration.fu: expected a number, got null"},
       {R"({"data": {"loader": {"read_ahead": "yes"}}})",
        "data.loader.read_ahead: 'yes' is not auto, on or off"},
+      {R"({"features": {"dense_surf": {"reference": "day"}}})",
+       "dense_surf.reference: 'day' is not target or source"},
   };
   for (const Case& c : cases) {
     StatusOr<NoctuaConfig> r = ParseConfig(c.json, "c.json");
