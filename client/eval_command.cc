@@ -132,6 +132,7 @@ int RunEval(const CommonFlags& common, const EvalFlags& f) {
           }
         });
     if (!e.ok()) return ReportFatal("noctua eval", e.status().WithContext(info.name));
+    spdlog::info("  {}: {:.1f} ms a pair: {}", info.name, e->mean_ms, FormatPhases(e->mean_phases));
     results.push_back(std::move(*e));
   }
   std::fputs(FormatEvaluationTable(results, f.by_darkness).c_str(), stdout);

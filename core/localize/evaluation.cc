@@ -27,20 +27,29 @@ StatusOr<StereoFrame> LoadFrame(const UtiasDataset& d, const VertexId& v) {
   return f;
 }
 
-// A small LRU of prepared source keyframes: test pairs share map vertices.
+double MsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// A small LRU of prepared source keyframes: test pairs share map vertices. A miss adds its
+// reading and preparing time to *phases.
 class SourceCache {
  public:
   explicit SourceCache(size_t capacity) : capacity_(std::max<size_t>(1, capacity)) {}
   StatusOr<std::shared_ptr<const PreparedFrame>> Get(const Localizer& loc, const UtiasDataset& d,
-                                                     const VertexId& v) {
+                                                     const VertexId& v, EvalPhaseMs* phases) {
     auto it = index_.find(v);
     if (it != index_.end()) {
       order_.splice(order_.begin(), order_, it->second);
       return it->second->second;
     }
+    auto t0 = std::chrono::steady_clock::now();
     NOCTUA_ASSIGN_OR_RETURN(StereoFrame f, LoadFrame(d, v));
+    phases->read += MsSince(t0);
+    t0 = std::chrono::steady_clock::now();
     NOCTUA_ASSIGN_OR_RETURN(std::shared_ptr<const PreparedFrame> p,
                             loc.Prepare(f, FrameRole::kSource));
+    phases->prepare += MsSince(t0);
     order_.emplace_front(v, p);
     index_[v] = order_.begin();
     if (order_.size() > capacity_) {
@@ -74,7 +83,38 @@ nlohmann::json SummaryJson(const PathErrorSummary& s) {
           {"success_rate", s.success_rate}};
 }
 
+// What Match itself charged to a stage: the result's timings also carry both frames' own.
+nlohmann::json PhasesJson(const EvalPhaseMs& p) {
+  return {{"read", p.read},
+          {"prepare", p.prepare},
+          {"match", p.match},
+          {"match_networks", p.match_networks},
+          {"match_matching", p.match_matching},
+          {"match_ransac", p.match_ransac}};
+}
+
+double MatchShare(double total, double source, double target) {
+  return std::max(0.0, total - source - target);
+}
+
 }  // namespace
+
+EvalPhaseMs& EvalPhaseMs::operator+=(const EvalPhaseMs& o) {
+  read += o.read;
+  prepare += o.prepare;
+  match += o.match;
+  match_networks += o.match_networks;
+  match_matching += o.match_matching;
+  match_ransac += o.match_ransac;
+  return *this;
+}
+
+std::string FormatPhases(const EvalPhaseMs& p) {
+  return fmt::format(
+      "read {:.1f} ms, prepare {:.1f} ms, match {:.1f} ms (networks {:.1f}, matching {:.1f}, "
+      "RANSAC {:.1f})",
+      p.read, p.prepare, p.match, p.match_networks, p.match_matching, p.match_ransac);
+}
 
 std::string_view DarknessName(Darkness d) {
   switch (d) {
@@ -123,23 +163,36 @@ StatusOr<MethodEvaluation> Evaluate(const Localizer& localizer, const UtiasDatas
   std::map<Darkness, PathErrorAccumulator> split;
   SourceCache cache(static_cast<size_t>(options.source_cache));
   double total_ms = 0;
+  EvalPhaseMs phase_sums;
   for (size_t i = 0; i < samples.size(); ++i) {
     const Sample& s = samples[i];
     const auto t0 = std::chrono::steady_clock::now();
+    PairOutcome o;
     NOCTUA_ASSIGN_OR_RETURN(std::shared_ptr<const PreparedFrame> src,
-                            cache.Get(localizer, dataset, s.source));
+                            cache.Get(localizer, dataset, s.source, &o.phases));
+    auto t = std::chrono::steady_clock::now();
     NOCTUA_ASSIGN_OR_RETURN(StereoFrame tf, LoadFrame(dataset, s.target));
+    o.phases.read += MsSince(t);
+    t = std::chrono::steady_clock::now();
     NOCTUA_ASSIGN_OR_RETURN(std::shared_ptr<const PreparedFrame> tgt,
                             localizer.Prepare(tf, FrameRole::kTarget));
+    o.phases.prepare += MsSince(t);
+    t = std::chrono::steady_clock::now();
     NOCTUA_ASSIGN_OR_RETURN(LocalizationResult r, localizer.Match(*src, *tgt, config.ransac));
-    PairOutcome o;
+    o.phases.match = MsSince(t);
+    const StageTimings& st = src->timings();
+    const StageTimings& tt = tgt->timings();
+    o.phases.match_networks = MatchShare(r.timings.networks_ms, st.networks_ms, tt.networks_ms);
+    o.phases.match_matching = MatchShare(r.timings.matching_ms, st.matching_ms, tt.matching_ms);
+    o.phases.match_ransac = MatchShare(r.timings.ransac_ms, st.ransac_ms, tt.ransac_ms);
+    phase_sums += o.phases;
     o.sample_id = s.id;
     o.target_run = s.target.run;
     o.darkness = darkness.count(s.target.run) ? darkness[s.target.run] : Darkness::kUnknown;
     o.localized = r.localized();
     o.inliers = r.inliers;
     o.translation_sigma = r.translation_sigma;
-    o.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    o.ms = MsSince(t0);
     total_ms += o.ms;
     if (o.localized) {
       o.error = ComputePathError(mount.ToVehicle(r.T_target_source), mount.ToVehicle(s.T_ts));
@@ -155,6 +208,12 @@ StatusOr<MethodEvaluation> Evaluate(const Localizer& localizer, const UtiasDatas
   out.overall = all.Summary();
   for (const auto& [d, acc] : split) out.by_darkness[d] = acc.Summary();
   out.mean_ms = samples.empty() ? 0 : total_ms / static_cast<double>(samples.size());
+  if (!samples.empty()) {
+    const double n = static_cast<double>(samples.size());
+    out.mean_phases = EvalPhaseMs{phase_sums.read / n,           phase_sums.prepare / n,
+                                  phase_sums.match / n,          phase_sums.match_networks / n,
+                                  phase_sums.match_matching / n, phase_sums.match_ransac / n};
+  }
   return out;
 }
 
@@ -190,7 +249,8 @@ std::string EvaluationsToJson(const std::vector<MethodEvaluation>& evals) {
     nlohmann::json j = {{"method", e.method},
                         {"model_version", e.model_version},
                         {"overall", SummaryJson(e.overall)},
-                        {"mean_ms_per_pair", e.mean_ms}};
+                        {"mean_ms_per_pair", e.mean_ms},
+                        {"mean_ms_per_pair_by_phase", PhasesJson(e.mean_phases)}};
     for (const auto& [d, s] : e.by_darkness) j["by_darkness"][std::string(DarknessName(d))] = SummaryJson(s);
     nlohmann::json pairs = nlohmann::json::array();
     for (const PairOutcome& p : e.pairs) {
@@ -203,7 +263,8 @@ std::string EvaluationsToJson(const std::vector<MethodEvaluation>& evals) {
                        {"dtheta_deg", p.error.dtheta_deg},
                        {"inliers", p.inliers},
                        {"translation_sigma_m", p.translation_sigma},
-                       {"ms", p.ms}});
+                       {"ms", p.ms},
+                       {"ms_by_phase", PhasesJson(p.phases)}});
     }
     j["pairs"] = std::move(pairs);
     arr.push_back(std::move(j));

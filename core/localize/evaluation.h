@@ -34,6 +34,20 @@ struct EvalOptions {
   int source_cache = 64;        // prepared map keyframes kept while evaluating
 };
 
+// Where one pair's wall time went, measured by Evaluate around the Localizer's calls (so for
+// any localizer, local or remote): reading and decoding images, Prepare of the frames (a map
+// keyframe only when the cache misses it), Match; and, within Match, what the localizer
+// charged to its networks, matching and RANSAC (StageTimings; 0 where it reports none).
+struct EvalPhaseMs {
+  double read = 0;
+  double prepare = 0;
+  double match = 0;
+  double match_networks = 0;
+  double match_matching = 0;
+  double match_ransac = 0;
+  EvalPhaseMs& operator+=(const EvalPhaseMs& o);
+};
+
 struct PairOutcome {
   int64_t sample_id = 0;
   int target_run = 0;
@@ -43,6 +57,7 @@ struct PairOutcome {
   int inliers = 0;
   double translation_sigma = 0;  // metres, the pose's own uncertainty (0: not computed)
   double ms = 0;    // wall time of this pair (disparity + networks + matching + RANSAC)
+  EvalPhaseMs phases;
 };
 
 struct MethodEvaluation {
@@ -52,7 +67,12 @@ struct MethodEvaluation {
   std::map<Darkness, PathErrorSummary> by_darkness;
   std::vector<PairOutcome> pairs;
   double mean_ms = 0;
+  EvalPhaseMs mean_phases;  // the mean over pairs of PairOutcome::phases
 };
+
+// "read 3 ms, prepare 40 ms, match 350 ms (networks 300, matching 30, RANSAC 20)": a line for
+// logs.
+std::string FormatPhases(const EvalPhaseMs& p);
 
 // progress(done, total) is called after each pair.
 StatusOr<MethodEvaluation> Evaluate(const Localizer& localizer, const UtiasDataset& dataset,

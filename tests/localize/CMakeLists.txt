@@ -5,4 +5,9 @@ if(NOCTUA_WITH_TORCH)
     SOURCES xfeat_localizer_test.cc ${PROJECT_SOURCE_DIR}/tests/support/tiny_dataset.cc
     LIBS noctua_localize noctua_synth noctua_data
     TIMEOUT 300)
+  # Evaluate's per-phase wall times against a localizer of known costs.
+  noctua_add_test(evaluation_test
+    SOURCES evaluation_test.cc ${PROJECT_SOURCE_DIR}/tests/support/tiny_dataset.cc
+    LIBS noctua_localize noctua_synth noctua_data nlohmann_json::nlohmann_json
+    TIMEOUT 120)
 endif()

@@ -19,7 +19,7 @@ cuda="${CUDA_HOME:-/usr/local/cuda}"
 [ -x "$cuda/bin/nvcc" ] || { echo "prebuild: no CUDA toolkit at $cuda" >&2; exit 1; }
 torch="$("$root/tools/fetch-torch-cuda.sh")"
 bins=(noctua noctua-localizer)
-benches=(gpu_check localize_load_bench stereo_bench learning_curve)
+benches=(gpu_check localize_load_bench stereo_bench learning_curve prefetch_bench)
 # libtorch_cuda.so needs cuSPARSELt, NVSHMEM and cuFile, which PyPI ships as separate wheels
 # (present on the GPU machine, not here): the link may leave their symbols to load time.
 NOCTUA_TORCH_ROOT="$torch" \

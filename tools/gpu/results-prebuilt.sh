@@ -2,7 +2,7 @@
 # The GPU scale of docs/results.md from the prebuilt binaries (tools/gpu/prebuild.sh), one
 # device call after another on one warm machine; nothing is built there.
 #
-#   tools/gpu/results-prebuilt.sh OUT_DIR [DEADLINE_S] [TRAIN_S]
+#   tools/gpu/results-prebuilt.sh OUT_DIR [DEADLINE_S] [TRAIN_S] [EXTEND]
 #
 # Each call does what is not done yet and stops DEADLINE_S seconds (default 560) after it
 # started, packing what exists into OUT_DIR:
@@ -15,7 +15,12 @@
 #   3. trains featnet, joint and transnet-surf side by side on the GPU, TRAIN_S seconds each
 #      (default: what the deadline leaves after the evaluations), while SURF, SIFT and ORB are
 #      evaluated on the CPU cores (and XFeat on the GPU); then evaluates the three on both
-#      worlds;
+#      worlds, where the deadline leaves room;
+#   3b. with EXTEND = a comma list of those rows (e.g. featnet,joint), the next call continues
+#      their training from their checkpoints (Adam's state included) for TRAIN_S more seconds,
+#      side by side, once: a longer run than one call can hold. What step 3 evaluated moves to
+#      eval-first/, its final checkpoints to train/METHOD/METHOD-first.ckpt; then all three
+#      are evaluated;
 #   4. (a later call) trains the rows that sit in front of the trained FeatNet, side by side,
 #      and evaluates them; then Figure 4.
 # OUT_DIR receives results.tgz (configs, logs, training logs with validation curves,
@@ -25,7 +30,7 @@
 # same sequence as a dry run.
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-out="$1"; deadline="${2:-560}"; train_s="${3:-}"
+out="$1"; deadline="${2:-560}"; train_s="${3:-}"; extend="${4:-}"
 t0=$(date +%s)
 pre="${NOCTUA_PREBUILT_DIR:-/root/p}" res="${NOCTUA_RESULTS_DIR:-/root/results-gpu}"
 device="${NOCTUA_RESULTS_DEVICE:-cuda:0}" scale="${NOCTUA_RESULTS_SCALE:-gpu}"
@@ -82,6 +87,23 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
     t="${train_s:-$(( $(left) - 90 ))}"
     room "$t" "training $first" && log "training $first for $t s each" &&
     "${R[@]}" --phases train --only "$first" --jobs 3 --train-seconds "$t" \
+      --deadline-s "$(left)" | grep -v '^== .*: done$' | tail -n 8
+    room "$(( $(left) - 60 ))" "evaluating $first" &&
+    "${R[@]}" --phases eval --only "$first" --jobs 6 --deadline-s "$(left)" | tail -n 4
+  elif [ -n "$extend" ] && [ ! -f "$res/train/.extended" ]; then
+    # Step 3b: the first checkpoints and evaluations step aside, so that run.sh resumes the
+    # rows from checkpoint-latest.ckpt (the loop's state at the end of step 3) and evaluates
+    # them again.
+    mkdir -p "$res/eval-first"
+    for m in ${extend//,/ }; do
+      mv -f "$res/train/$m/$m.ckpt" "$res/train/$m/$m-first.ckpt" 2>/dev/null
+      for w in A B; do mv -f "$res/eval/$w-$m.json" "$res/eval-first/" 2>/dev/null; done
+    done
+    touch "$res/train/.extended"
+    n=$(( $(tr -cd , <<< "$extend" | wc -c) + 1 ))
+    t="${train_s:-$(( $(left) - 170 ))}"
+    room "$t" "continuing $extend" && log "continuing $extend for $t s more each" &&
+    "${R[@]}" --phases train --only "$extend" --jobs "$n" --train-seconds "$t" \
       --deadline-s "$(left)" | grep -v '^== .*: done$' | tail -n 8
     room "$(left)" "evaluating $first" &&
     "${R[@]}" --phases eval --only "$first" --jobs 6 --deadline-s "$(left)" | tail -n 4

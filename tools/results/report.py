@@ -20,6 +20,7 @@ import argparse
 import json
 import math
 import os
+import statistics
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -60,17 +61,36 @@ def load_train_log(results, method):
     steps, validations = [], []
     if not os.path.exists(path):
         return None
+    records = []
     with open(path) as f:
         for line in f:
             line = line.strip()
             if not line:
                 continue
             try:
-                rec = json.loads(line)
+                records.append(json.loads(line))
             except json.JSONDecodeError:
                 continue  # a line cut short by an interrupted run
-            (validations if "validation" in rec else steps).append(rec)
+    continue_seconds(records)
+    for rec in records:
+        (validations if "validation" in rec else steps).append(rec)
     return {"steps": steps, "validations": validations}
+
+
+def continue_seconds(records):
+    """A training resumed from its checkpoint (tools/gpu/results-prebuilt.sh EXTEND, or a run
+    picked up after a deadline) logs its seconds from 0 again; the curves want the seconds
+    its stage has trained in all (a new stage starts at 0). `records` is one log's records in
+    file order; adjusted in place."""
+    offset, last = {}, {}
+    for rec in records:
+        if "seconds" not in rec:
+            continue
+        stage = rec.get("stage", 0)
+        if rec["seconds"] + offset.get(stage, 0.0) < last.get(stage, 0.0):
+            offset[stage] = last[stage]
+        rec["seconds"] += offset.get(stage, 0.0)
+        last[stage] = rec["seconds"]
 
 
 def zero_motion(results, evals):
@@ -94,8 +114,7 @@ def zero_motion(results, evals):
 
         def summary(ms):
             rms = lambda i: math.sqrt(sum(m[i] ** 2 for m in ms) / len(ms))
-            med = lambda i: sorted(abs(m[i]) for m in ms)[len(ms) // 2] if len(ms) % 2 else \
-                sum(sorted(abs(m[i]) for m in ms)[len(ms) // 2 - 1:len(ms) // 2 + 1]) / 2
+            med = lambda i: statistics.median(abs(m[i]) for m in ms)
             ok = sum(1 for x, y, yaw in ms if math.hypot(x, y) <= 0.25 and abs(yaw) <= 2.0)
             return {"pairs": len(ms), "localized": len(ms), "failed": 0, "mean_inliers": None,
                     "rms_dx_m": rms(0), "median_abs_dx_m": med(0), "rms_dy_m": rms(1),
