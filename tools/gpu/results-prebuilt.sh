@@ -19,8 +19,8 @@
 #   3b. with EXTEND = a comma list of those rows (e.g. featnet,joint), the next call continues
 #      their training from their checkpoints (Adam's state included) for TRAIN_S more seconds,
 #      side by side, once: a longer run than one call can hold. What step 3 evaluated moves to
-#      eval-first/, its final checkpoints to train/METHOD/METHOD-first.ckpt; then all three
-#      are evaluated;
+#      eval-first/, its final checkpoints to train/METHOD/METHOD-first.ckpt; then they are
+#      evaluated (the rest of step 3's rows wait for step 4's evaluations);
 #   4. (a later call) trains the rows that sit in front of the trained FeatNet, side by side,
 #      and evaluates them; then Figure 4.
 # OUT_DIR receives results.tgz (configs, logs, training logs with validation curves,
@@ -81,7 +81,8 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
   fi
 
   first=featnet,joint,transnet-surf
-  rest=transnet,transnet-after-featnet,sumlog,sumlog-e,mlp-e
+  # NOCTUA_RESULTS_REST narrows step 4 to some of these rows where the lease is short.
+  rest="${NOCTUA_RESULTS_REST:-transnet,transnet-after-featnet,sumlog,sumlog-e,mlp-e}"
   if [ ! -f "$res/train/featnet/featnet.ckpt" ] || [ ! -f "$res/train/joint/joint.ckpt" ]; then
     # What the deadline leaves after 25 s of start-up and about 90 s of evaluation.
     t="${train_s:-$(( $(left) - 90 ))}"
@@ -105,8 +106,8 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
     room "$t" "continuing $extend" && log "continuing $extend for $t s more each" &&
     "${R[@]}" --phases train --only "$extend" --jobs "$n" --train-seconds "$t" \
       --deadline-s "$(left)" | grep -v '^== .*: done$' | tail -n 8
-    room "$(left)" "evaluating $first" &&
-    "${R[@]}" --phases eval --only "$first" --jobs 6 --deadline-s "$(left)" | tail -n 4
+    room "$(left)" "evaluating $extend" &&
+    "${R[@]}" --phases eval --only "$extend" --jobs 6 --deadline-s "$(left)" | tail -n 4
   elif [ -f "$res/train/featnet/featnet.ckpt" ]; then
     t="${train_s:-$(( $(left) - 120 ))}"
     room "$t" "training $rest" &&
