@@ -3,7 +3,4 @@
 if(NOT NOCTUA_WITH_TORCH OR NOT TARGET benchmark::benchmark)
   return()
 endif()
-add_executable(lightglue_bench lightglue_bench.cc)
-target_link_libraries(lightglue_bench PRIVATE noctua_models benchmark::benchmark)
-noctua_target_warnings(lightglue_bench)
-set_target_properties(lightglue_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+noctua_add_bench(lightglue_bench SOURCES lightglue_bench.cc LIBS noctua_models benchmark::benchmark)

@@ -15,6 +15,22 @@
 namespace noctua {
 namespace {
 
+// A FeatNet training model on the tiny dataset, seed 5, with the pose losses on from the first
+// step and RANSAC-free supervision from 3 inliers (a 64 x 48 image has few keypoints);
+// `read_ahead` is data.loader.read_ahead.
+StatusOr<std::unique_ptr<PairTrainingModel>> TinyFeatNetModel(const char* read_ahead = "auto") {
+  const testing::TinyDataset& data = testing::GetTinyDataset();
+  NoctuaConfig config = data.config;
+  config.train.keypoint_only_epochs = 0;
+  config.train.min_inliers = 3;
+  config.data.loader.read_ahead = read_ahead;
+  PairTrainingModelOptions o;
+  o.data_dir = data.root;
+  o.manifest = data.manifest;
+  o.seed = 5;
+  return CreatePairTrainingModel(Method::kFeatNet, config, o);
+}
+
 TEST(PairTrainingModelOptionsTest, ReadsEveryKeyAndKeepsWhatTheTextLeavesOut) {
   PairTrainingModelOptions o;
   o.data_dir = "/data/world";
@@ -63,16 +79,7 @@ TEST(PairTrainingModelTest, TheGradientOfAStepDoesNotDependOnItsMicroBatchSplit)
   // both are within 4e-6: the split itself changes nothing but the order of float sums.
   const bool mkldnn = at::globalContext().userEnabledMkldnn();
   at::globalContext().setUserEnabledMkldnn(false);
-  const testing::TinyDataset& data = testing::GetTinyDataset();
-  NoctuaConfig config = data.config;
-  config.train.keypoint_only_epochs = 0;
-  config.train.min_inliers = 3;
-  PairTrainingModelOptions o;
-  o.data_dir = data.root;
-  o.manifest = data.manifest;
-  o.seed = 5;
-  StatusOr<std::unique_ptr<PairTrainingModel>> made =
-      CreatePairTrainingModel(Method::kFeatNet, config, o);
+  StatusOr<std::unique_ptr<PairTrainingModel>> made = TinyFeatNetModel();
   ASSERT_TRUE(made.ok()) << made.status();
   PairTrainingModel& model = **made;
   ASSERT_TRUE(model.BeginEpoch(0).ok());
@@ -119,19 +126,9 @@ class NoCheckpoints final : public CheckpointSink {
 
 TEST(PairTrainingModelTest, ReadingAheadChangesWhenPairsAreReadNotWhatTheStepsCompute) {
   at::set_num_threads(1);
-  const testing::TinyDataset& data = testing::GetTinyDataset();
   std::vector<std::vector<at::Tensor>> trained;
   for (const char* read_ahead : {"on", "off"}) {
-    NoctuaConfig config = data.config;
-    config.train.keypoint_only_epochs = 0;
-    config.train.min_inliers = 3;
-    config.data.loader.read_ahead = read_ahead;
-    PairTrainingModelOptions o;
-    o.data_dir = data.root;
-    o.manifest = data.manifest;
-    o.seed = 5;
-    StatusOr<std::unique_ptr<PairTrainingModel>> made =
-        CreatePairTrainingModel(Method::kFeatNet, config, o);
+    StatusOr<std::unique_ptr<PairTrainingModel>> made = TinyFeatNetModel(read_ahead);
     ASSERT_TRUE(made.ok()) << made.status();
     // Batches of 4 in micro-batches of 2: hints within a step and across steps.
     const TrainSchedule schedule{(*made)->num_samples(), 4, 1};
