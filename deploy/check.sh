@@ -61,7 +61,7 @@ if kubectl kustomize --help > /dev/null 2>&1; then
   tmp="$(mktemp -d)"
   trap 'rm -rf "$tmp"' EXIT
   cp -r deploy/k8s "$tmp/"
-  echo "check-token" > "$tmp/k8s/base/secrets/token"
+  for t in token worker-token localize-token; do echo "check-$t" > "$tmp/k8s/base/secrets/$t"; done
   for k in base training; do
     kubectl kustomize "$tmp/k8s/$k" > "$tmp/$k.yaml"
   done

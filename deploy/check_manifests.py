@@ -222,6 +222,11 @@ def check_pod(m, src, o, t):
             keys = defined(m, "Secret", ns, sn)
             if keys is None:
                 m.problem(src, f"volume {v['name']}: Secret {sn!r} is not defined in the manifests")
+            else:
+                # A pod mounts only the keys its role needs (one token per role): each must exist.
+                for item in v["secret"].get("items") or []:
+                    if item.get("key") not in keys:
+                        m.problem(src, f"volume {v['name']}: Secret {sn} has no key {item.get('key')!r}")
         if "configMap" in v:
             cn = v["configMap"].get("name")
             if defined(m, "ConfigMap", ns, cn) is None:
@@ -415,6 +420,9 @@ SELF_TESTS = [
     ("GPU request differs from its limit",
      lambda m: container(find(m, "Job", "noctua-workers"))["resources"]["requests"]
      .update({"nvidia.com/gpu": 2}), "requests must equal limits"),
+    ("Secret key that is not defined",
+     lambda m: find(m, "Job", "noctua-workers")["spec"]["template"]["spec"]["volumes"][1]["secret"]
+     ["items"][0].update({"key": "workers-token"}), "Secret noctua-token has no key 'workers-token'"),
     ("Secret that is not defined",
      lambda m: find(m, "Job", "noctua-workers")["spec"]["template"]["spec"]["volumes"][1]["secret"]
      .update({"secretName": "noctua-tokens"}), "Secret 'noctua-tokens' is not defined"),

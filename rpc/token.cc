@@ -96,22 +96,36 @@ StatusOr<TokenChecker> TokenChecker::FromFile(const std::string& path) {
   return TokenChecker(std::move(token));
 }
 
+void TokenChecker::RecogniseOtherRole(std::string token, std::string role) {
+  if (token.empty() || token == token_) return;
+  others_.emplace_back(std::move(token), std::move(role));
+}
+
 Status TokenChecker::Check(const grpc::ServerContextBase& context) const {
   if (token_.empty()) return Status::Ok();
+  const std::string needs = role_.empty() ? "" : fmt::format(" (the {} role's)", role_);
   const auto& md = context.client_metadata();
   auto it = md.find(kAuthKey);
   if (it == md.end()) {
-    return UnauthenticatedError(
-        "missing token: this server needs the metadata 'authorization: Bearer <token>' "
-        "(--token-file or $NOCTUA_TOKEN)");
+    return UnauthenticatedError(fmt::format(
+        "missing token: this service needs the metadata 'authorization: Bearer <token>'{} "
+        "(--token-file or $NOCTUA_TOKEN)",
+        needs));
   }
   const std::string_view value(it->second.data(), it->second.size());
   const std::string_view received =
       value.substr(0, kBearer.size()) == kBearer ? value.substr(kBearer.size()) : "";
-  if (!ConstantTimeEquals(received, token_)) {
-    return UnauthenticatedError("wrong token in the 'authorization' metadata");
+  if (ConstantTimeEquals(received, token_)) return Status::Ok();
+  for (const auto& [token, role] : others_) {
+    if (ConstantTimeEquals(received, token)) {
+      return PermissionDeniedError(
+          fmt::format("the {} role's token cannot call this service: it needs the token{}",
+                      role, needs));
+    }
   }
-  return Status::Ok();
+  return UnauthenticatedError(
+      fmt::format("wrong token in the 'authorization' metadata: this service needs the token{}",
+                  needs));
 }
 
 void AddToken(grpc::ClientContext* context, const std::string& token) {

@@ -1,6 +1,8 @@
 // noctua-coordinator: holds training jobs, shards pairs across workers, runs rendezvous and
 // fault handling (docs/distributed.md). Serves noctua.v1.Jobs and noctua.v1.Workers next to
 // gRPC health and reflection; job state persists in --state-dir and survives restarts.
+#include <utility>
+
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -20,7 +22,7 @@ int main(int argc, char** argv) {
   ServerFlags server_flags;
   server_flags.listen = "0.0.0.0:50051";
   std::string state_dir = "noctua-state";
-  std::string token_file;
+  std::string token_file, worker_token_file;
   bool no_auth = false;
   std::string verify = "crc32";
   bool salvage_journal = false;
@@ -30,8 +32,12 @@ int main(int argc, char** argv) {
   app.add_option("--state-dir", state_dir, "Directory for the coordinator's persistent job state")
       ->capture_default_str();
   app.add_option("--token-file", token_file,
-                 "File holding the shared token every RPC must carry (default: "
-                 "<state-dir>/token, created with a random token if missing)");
+                 "File holding the jobs token: submitting, watching and cancelling jobs "
+                 "(default: <state-dir>/token, created with a random token if missing)");
+  app.add_option("--worker-token-file", worker_token_file,
+                 "File holding the worker token: the training workers' RPCs (default: "
+                 "<state-dir>/worker-token, created with a random token if missing); naming "
+                 "the --token-file lets one token open both");
   app.add_flag("--no-auth", no_auth,
                "Accept RPCs without a token (only for closed networks and tests)");
   app.add_option("--verify-checkpoints", verify,
@@ -78,12 +84,28 @@ int main(int argc, char** argv) {
                          : verify == "crc32" ? CheckpointVerification::kCrc32
                                              : CheckpointVerification::kSize;
   if (!no_auth) {
-    StatusOr<std::string> token = token_file.empty()
-                                      ? LoadOrCreateTokenFile(state_dir + "/token")
-                                      : LoadToken(token_file);
-    if (!token.ok()) return ReportFatal("noctua-coordinator", token.status());
-    options.token = *token;
-    spdlog::info("RPCs need the token in {}", token_file.empty() ? state_dir + "/token" : token_file);
+    // An explicit file must exist and hold a token; the defaults in the state directory are
+    // made on first start.
+    auto load = [&](const std::string& flag, const std::string& file, const char* fallback)
+        -> StatusOr<std::pair<std::string, std::string>> {
+      const std::string path = file.empty() ? state_dir + "/" + fallback : file;
+      StatusOr<std::string> t = file.empty() ? LoadOrCreateTokenFile(path) : LoadToken(path);
+      if (!t.ok()) return t.status().WithContext(flag);
+      return std::pair{*t, path};
+    };
+    StatusOr<std::pair<std::string, std::string>> jobs = load("--token-file", token_file, "token");
+    if (!jobs.ok()) return ReportFatal("noctua-coordinator", jobs.status());
+    StatusOr<std::pair<std::string, std::string>> workers =
+        load("--worker-token-file", worker_token_file, "worker-token");
+    if (!workers.ok()) return ReportFatal("noctua-coordinator", workers.status());
+    options.token = jobs->first;
+    options.worker_token = workers->first;
+    spdlog::info("jobs RPCs need the token in {}; workers' RPCs the token in {}", jobs->second,
+                 workers->second);
+    if (options.token == options.worker_token) {
+      spdlog::warn("the jobs and worker tokens are the same: a worker's credential can submit "
+                   "and cancel jobs");
+    }
   } else {
     spdlog::warn("--no-auth: RPCs are not authenticated");
   }

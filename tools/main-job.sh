@@ -68,13 +68,16 @@ echo "== 2/4 training: coordinator + 2 workers, joint TransNet + FeatNet, $pairs
 pids+=($!)
 wait_for_file "$dir/coordinator.port" "noctua-coordinator"
 coord="127.0.0.1:$(cat "$dir/coordinator.port")"
-wait_for_file "$dir/coordinator/token" "the coordinator's token"
+# Two credentials (docs/distributed.md, "Security"): the jobs token for `noctua job`, the
+# worker token for the workers.
+wait_for_file "$dir/coordinator/token" "the coordinator's jobs token"
+wait_for_file "$dir/coordinator/worker-token" "the coordinator's worker token"
 J=("${N[@]}" job --coordinator "$coord" --token-file "$dir/coordinator/token")
 job=$("${J[@]}" submit --name main-job --model joint --data "$dir/world" --samples "$pairs" \
         --checkpoint-dir "$dir/checkpoints" --min-workers 2 --max-workers 2)
 echo "job $job"
 for i in 0 1; do
-  "$bin/noctua-worker" --coordinator "$coord" --token-file "$dir/coordinator/token" --job "$job" \
+  "$bin/noctua-worker" --coordinator "$coord" --token-file "$dir/coordinator/worker-token" --job "$job" \
     --name "worker$i" --threads 1 > "$dir/worker$i.log" 2>&1 &
   pids+=($!)
 done

@@ -87,7 +87,8 @@ int main(int argc, char** argv) {
                  "Seconds to wait for the coordinator to answer")
       ->capture_default_str();
   app.add_option("--token-file", token_file,
-                 "File holding the coordinator's shared token (default: $NOCTUA_TOKEN)");
+                 "File holding the coordinator's worker token (noctua-coordinator "
+                 "--worker-token-file; default: $NOCTUA_TOKEN)");
   AddClientTlsFlags(&app, &tls, "coordinator");
   app.add_option("--name", name, "Name shown in job listings (default: hostname:pid)");
   app.add_option("--host", host,

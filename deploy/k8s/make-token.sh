@@ -1,13 +1,19 @@
 #!/usr/bin/env bash
-# Writes the cluster's shared token (32 random bytes, hex) to deploy/k8s/base/secrets/token,
-# where the base kustomization's secretGenerator reads it. Keeps an existing token unless
-# --force: every coordinator, worker, localizer and client must use the same one.
+# Writes the cluster's tokens, one per role (docs/distributed.md, "Security"), to
+# deploy/k8s/base/secrets/: token (jobs: `noctua job`, submitting and cancelling),
+# worker-token (the training workers) and localize-token (the robots' LocalizePair), 32
+# random bytes as hex each, where the base kustomization's secretGenerator reads them. Keeps
+# existing ones unless --force: every pod of a role must use the same one.
 set -euo pipefail
-out="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/base/secrets/token"
-if [ -s "$out" ] && [ "${1:-}" != "--force" ]; then
-  echo "make-token: $out exists (--force replaces it)"
-  exit 0
-fi
+dir="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/base/secrets"
 umask 077
-od -An -N32 -tx1 /dev/urandom | tr -d ' \n' > "$out"
-echo "make-token: wrote $out"
+mkdir -p "$dir"
+for name in token worker-token localize-token; do
+  out="$dir/$name"
+  if [ -s "$out" ] && [ "${1:-}" != "--force" ]; then
+    echo "make-token: $out exists (--force replaces it)"
+    continue
+  fi
+  od -An -N32 -tx1 /dev/urandom | tr -d ' \n' > "$out"
+  echo "make-token: wrote $out"
+done

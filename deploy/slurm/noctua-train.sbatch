@@ -12,7 +12,7 @@
 #
 # Noctua's cluster training job on Slurm (docs/deploy.md): noctua-coordinator on the first
 # node of the allocation, one noctua-worker per GPU (one srun task each), everything durable
-# on shared storage (the coordinator's journal and token, checkpoints, the job id, logs).
+# on shared storage (the coordinator's journal and tokens, checkpoints, the job id, logs).
 # A node failure or the time limit requeues the batch job (--requeue; USR1 five minutes
 # before the limit calls `scontrol requeue`); the next run restarts the coordinator from its
 # journal, finds the job it submitted, and the workers resume from the last committed
@@ -90,14 +90,17 @@ srun --nodes=1 --ntasks=1 --nodelist="$head" --overlap --cpus-per-task=1 --gres=
     > "$logs/coordinator.log" 2>&1 &
 coord_pid=$!
 for _ in $(seq 1 600); do
-  [ -s "$shared/coordinator.port" ] && [ -s "$shared/state/token" ] && break
+  [ -s "$shared/coordinator.port" ] && [ -s "$shared/state/worker-token" ] && break
   kill -0 "$coord_pid" 2>/dev/null || { cat "$logs/coordinator.log" >&2; exit 1; }
   sleep 0.1
 done
 [ -s "$shared/coordinator.port" ] || { echo "noctua-train: coordinator did not start" >&2; exit 1; }
 NOCTUA_COORDINATOR="$head:$(cat "$shared/coordinator.port")"
 export NOCTUA_COORDINATOR
+# Two credentials (docs/distributed.md, "Security"): the jobs token for this script's `noctua
+# job` calls, the worker token for the workers (worker-task.sh).
 export NOCTUA_TOKEN_FILE="$shared/state/token"
+export NOCTUA_WORKER_TOKEN_FILE="$shared/state/worker-token"
 J=("$bin/noctua" job --coordinator "$NOCTUA_COORDINATOR" --token-file "$NOCTUA_TOKEN_FILE")
 say "coordinator at $NOCTUA_COORDINATOR"
 

@@ -4,7 +4,7 @@
 # scratch directory, and restarts the worker if it exits with an error (a crashed rank
 # rejoins; the coordinator starts a new round from the last checkpoint). Exits 0 when the
 # training job is done. SIGTERM is passed on: the worker finishes its step and leaves.
-# Environment: NOCTUA_BIN, NOCTUA_COORDINATOR, NOCTUA_TOKEN_FILE, NOCTUA_JOB (set by
+# Environment: NOCTUA_BIN, NOCTUA_COORDINATOR, NOCTUA_WORKER_TOKEN_FILE, NOCTUA_JOB (set by
 # noctua-train.sbatch); optional:
 #   NOCTUA_DEVICE        [cuda:N: the one visible GPU, else the task's local id]
 #   NOCTUA_WORKER_HOST   [this node's hostname: it must resolve to an address peers reach]
@@ -32,7 +32,7 @@ trap '[ -n "$child" ] && kill -TERM "$child" 2>/dev/null; stopping=1' TERM INT
 stopping=0
 for attempt in $(seq 0 "${NOCTUA_WORKER_RESTARTS:-3}"); do
   "$NOCTUA_BIN/noctua-worker" --coordinator "$NOCTUA_COORDINATOR" \
-    --token-file "$NOCTUA_TOKEN_FILE" --job "$NOCTUA_JOB" \
+    --token-file "$NOCTUA_WORKER_TOKEN_FILE" --job "$NOCTUA_JOB" \
     --name "slurm-${SLURM_JOB_ID:-local}-$rank" --host "$host" --device "$device" \
     --threads "${NOCTUA_WORKER_THREADS:-${SLURM_CPUS_PER_TASK:-0}}" --workdir "$workdir" \
     "${extra[@]}" >> "$logs/worker-$rank.log" 2>&1 &

@@ -10,9 +10,14 @@ StatusOr<std::unique_ptr<Coordinator>> Coordinator::Create(CoordinatorOptions op
 Coordinator::Coordinator(CoordinatorOptions options, std::unique_ptr<JobStore> store)
     : options_(std::move(options)),
       store_(std::move(store)),
-      auth_(options_.token),
-      jobs_(store_.get(), &auth_),
-      workers_(store_.get(), &auth_) {}
+      jobs_auth_(options_.token, "jobs"),
+      workers_auth_(options_.worker_token.empty() ? options_.token : options_.worker_token,
+                    "worker"),
+      jobs_(store_.get(), &jobs_auth_),
+      workers_(store_.get(), &workers_auth_) {
+  jobs_auth_.RecogniseOtherRole(options_.worker_token, "worker");
+  workers_auth_.RecogniseOtherRole(options_.token, "jobs");
+}
 
 Coordinator::~Coordinator() { Stop(); }
 

@@ -23,7 +23,11 @@ namespace noctua {
 
 struct CoordinatorOptions {
   JobStoreOptions store;
-  std::string token;          // empty: no authentication (tests of the unauthenticated path)
+  // Credentials by role (rpc/token.h): `token` opens noctua.v1.Jobs, `worker_token`
+  // noctua.v1.Workers; an empty worker_token means `token` opens both. Both empty: no
+  // authentication (tests of the unauthenticated path).
+  std::string token;
+  std::string worker_token;
   double tick_interval_s = 0.05;  // how often deadlines are checked
 };
 
@@ -46,7 +50,8 @@ class Coordinator {
 
   const CoordinatorOptions options_;
   std::unique_ptr<JobStore> store_;
-  TokenChecker auth_;
+  TokenChecker jobs_auth_;
+  TokenChecker workers_auth_;
   JobsService jobs_;
   WorkersService workers_;
   std::mutex mu_;

@@ -1,5 +1,6 @@
 // The coordinator's gRPC services: thin adapters from noctua.v1.Jobs and noctua.v1.Workers
-// onto the JobStore. Every method checks the shared token first (UNAUTHENTICATED).
+// onto the JobStore. Every method checks its service's role token first (rpc/token.h:
+// UNAUTHENTICATED, or PERMISSION_DENIED for the other role's token).
 // Thread-safety: gRPC calls the methods concurrently; the JobStore synchronises.
 #ifndef NOCTUA_SERVER_COORDINATOR_SERVICES_H_
 #define NOCTUA_SERVER_COORDINATOR_SERVICES_H_

@@ -1,6 +1,6 @@
-// The coordinator over gRPC, in-process: the shared token on every RPC (UNAUTHENTICATED
-// without it, and the token never echoed), INVALID_ARGUMENT naming the field, stale rounds
-// refused over the wire, and TLS.
+// The coordinator over gRPC, in-process: a role token on every RPC (UNAUTHENTICATED
+// without it, PERMISSION_DENIED with the other role's, and no token ever echoed),
+// INVALID_ARGUMENT naming the field, stale rounds refused over the wire, and TLS.
 #include <unistd.h>
 
 #include <cstdlib>
@@ -34,6 +34,7 @@ class CoordinatorRpcTest : public ::testing::Test {
     CoordinatorOptions o;
     o.store.state_dir = dir_ + "/state";
     o.token = kToken;
+    o.worker_token = worker_token_;
     auto c = Coordinator::Create(o);
     ASSERT_TRUE(c.ok()) << c.status();
     coordinator_ = std::move(*c);
@@ -64,6 +65,7 @@ class CoordinatorRpcTest : public ::testing::Test {
   }
 
   std::string dir_;
+  std::string worker_token_;  // empty: kToken opens both services
   std::unique_ptr<Coordinator> coordinator_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
@@ -125,6 +127,106 @@ TEST_F(CoordinatorRpcTest, EveryRpcNeedsTheToken) {
   Context(&ctx, kToken);
   v1::ListJobsResponse resp;
   EXPECT_TRUE(jobs->ListJobs(&ctx, v1::ListJobsRequest(), &resp).ok());
+}
+
+// Each of the coordinator's 19 RPCs, called with `token` and an empty request; its status.
+std::vector<std::pair<std::string, grpc::Status>> CallEveryRpc(const std::string& address,
+                                                               const std::string& token) {
+  auto channel = grpc::CreateChannel(address, grpc::InsecureChannelCredentials());
+  auto jobs = v1::Jobs::NewStub(channel);
+  auto workers = v1::Workers::NewStub(channel);
+  std::vector<std::pair<std::string, grpc::Status>> out;
+  auto call = [&](const std::string& name, auto&& rpc) {
+    grpc::ClientContext ctx;
+    AddToken(&ctx, token);
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    out.emplace_back(name, rpc(&ctx));
+  };
+  // Unary calls: the stub's method, a default request and a response.
+#define NOCTUA_UNARY(stub, Rpc, Req, Resp)                    \
+  call(#Rpc, [&](grpc::ClientContext* ctx) {                  \
+    v1::Resp resp;                                            \
+    return stub->Rpc(ctx, v1::Req(), &resp);                  \
+  })
+  NOCTUA_UNARY(jobs, SubmitJob, SubmitJobRequest, SubmitJobResponse);
+  NOCTUA_UNARY(jobs, GetJob, GetJobRequest, JobStatus);
+  NOCTUA_UNARY(jobs, ListJobs, ListJobsRequest, ListJobsResponse);
+  NOCTUA_UNARY(jobs, CancelJob, CancelJobRequest, JobStatus);
+  call("WatchJob", [&](grpc::ClientContext* ctx) {
+    auto reader = jobs->WatchJob(ctx, v1::WatchJobRequest());
+    v1::JobEvent e;
+    while (reader->Read(&e)) {
+    }
+    return reader->Finish();
+  });
+  NOCTUA_UNARY(workers, Join, JoinRequest, JoinResponse);
+  NOCTUA_UNARY(workers, Heartbeat, HeartbeatRequest, HeartbeatResponse);
+  NOCTUA_UNARY(workers, GetAssignment, GetAssignmentRequest, Assignment);
+  NOCTUA_UNARY(workers, ReportProgress, ProgressReport, ProgressAck);
+  NOCTUA_UNARY(workers, CommitCheckpoint, CommitCheckpointRequest, CommitCheckpointResponse);
+  NOCTUA_UNARY(workers, Leave, LeaveRequest, LeaveResponse);
+  NOCTUA_UNARY(workers, StoreSet, StoreSetRequest, StoreSetResponse);
+  NOCTUA_UNARY(workers, StoreGet, StoreGetRequest, StoreGetResponse);
+  NOCTUA_UNARY(workers, StoreAdd, StoreAddRequest, StoreAddResponse);
+  NOCTUA_UNARY(workers, StoreCompareSet, StoreCompareSetRequest, StoreCompareSetResponse);
+  NOCTUA_UNARY(workers, StoreWait, StoreWaitRequest, StoreWaitResponse);
+  NOCTUA_UNARY(workers, StoreCheck, StoreCheckRequest, StoreCheckResponse);
+  NOCTUA_UNARY(workers, StoreDelete, StoreDeleteRequest, StoreDeleteResponse);
+  NOCTUA_UNARY(workers, StoreNumKeys, StoreNumKeysRequest, StoreNumKeysResponse);
+#undef NOCTUA_UNARY
+  return out;
+}
+
+bool IsJobsRpc(const std::string& name) {
+  return name == "SubmitJob" || name == "GetJob" || name == "ListJobs" || name == "CancelJob" ||
+         name == "WatchJob";
+}
+
+bool IsAuthError(const grpc::Status& s) {
+  return s.error_code() == grpc::StatusCode::UNAUTHENTICATED ||
+         s.error_code() == grpc::StatusCode::PERMISSION_DENIED;
+}
+
+// The roles of rpc/token.h: the jobs token opens noctua.v1.Jobs only, the worker token
+// noctua.v1.Workers only; the other role's token is PERMISSION_DENIED, no token or a wrong one
+// UNAUTHENTICATED, on every one of the 19 RPCs, and no message echoes a token.
+TEST_F(CoordinatorRpcTest, EachRoleTokenOpensOnlyItsOwnService) {
+  worker_token_ = "fedcba9876543210-the-worker-token";
+  Start();
+  const std::string unknown = "not-a-token-of-this-coordinator";
+  for (const std::string& token : {std::string(kToken), worker_token_, unknown, std::string()}) {
+    SCOPED_TRACE(token.empty() ? "no token" : token);
+    const auto results = CallEveryRpc(Address(), token);
+    ASSERT_EQ(results.size(), 19u);
+    for (const auto& [name, status] : results) {
+      SCOPED_TRACE(name);
+      const std::string& own = IsJobsRpc(name) ? std::string(kToken) : worker_token_;
+      const std::string& other = IsJobsRpc(name) ? worker_token_ : std::string(kToken);
+      for (const std::string& t : {std::string(kToken), worker_token_, unknown}) {
+        EXPECT_EQ(status.error_message().find(t), std::string::npos) << status.error_message();
+      }
+      if (token == own) {
+        EXPECT_FALSE(IsAuthError(status)) << status.error_message();
+      } else if (token == other) {
+        EXPECT_EQ(status.error_code(), grpc::StatusCode::PERMISSION_DENIED)
+            << status.error_message();
+        EXPECT_NE(status.error_message().find(IsJobsRpc(name) ? "worker role" : "jobs role"),
+                  std::string::npos)
+            << status.error_message();
+      } else {
+        EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAUTHENTICATED)
+            << status.error_message();
+      }
+    }
+  }
+}
+
+// Without a worker token of its own, the jobs token opens both services (one shared secret).
+TEST_F(CoordinatorRpcTest, OneSharedTokenOpensBothServicesWhenNoWorkerTokenIsSet) {
+  Start();
+  for (const auto& [name, status] : CallEveryRpc(Address(), kToken)) {
+    EXPECT_FALSE(IsAuthError(status)) << name << ": " << status.error_message();
+  }
 }
 
 TEST_F(CoordinatorRpcTest, MalformedJobsAreInvalidArgumentNamingTheField) {

@@ -251,7 +251,9 @@ Cluster::Cluster(const std::string& name) {
   std::filesystem::remove_all(dir_);
   std::filesystem::create_directories(dir_ + "/ck");
   token_ = *GenerateToken();
+  worker_token_ = *GenerateToken();
   EXPECT_TRUE(WriteFileAtomic(token_file(), token_ + "\n").ok());
+  EXPECT_TRUE(WriteFileAtomic(worker_token_file(), worker_token_ + "\n").ok());
 }
 
 Cluster::~Cluster() {
@@ -263,6 +265,7 @@ Cluster::~Cluster() {
     StatusOr<std::string> text = ReadFileToString(entry.path().string());
     if (text.ok()) {
       EXPECT_EQ(text->find(token_), std::string::npos) << "token in " << entry.path();
+      EXPECT_EQ(text->find(worker_token_), std::string::npos) << "token in " << entry.path();
     }
   }
   // Kept on failure, or when NOCTUA_KEEP_TEST_DIRS is set, for the logs.
@@ -277,8 +280,8 @@ void Cluster::StartCoordinator(bool reuse_port) {
   coordinator_ = std::make_unique<Process>(
       std::vector<std::string>{kBin + "/noctua-coordinator", "--listen", listen, "--port-file",
                                port_file, "--state-dir", dir_ + "/state", "--token-file",
-                               token_file(), "--verify-checkpoints", "crc32", "--log-level",
-                               "info"},
+                               token_file(), "--worker-token-file", worker_token_file(),
+                               "--verify-checkpoints", "crc32", "--log-level", "info"},
       coordinator_log());
   for (int i = 0; i < 600; ++i) {
     std::ifstream in(port_file);
@@ -294,7 +297,7 @@ void Cluster::StartCoordinator(bool reuse_port) {
 
 Process* Cluster::StartWorker(const std::string& name, const std::vector<std::string>& extra) {
   std::vector<std::string> args = {kBin + "/noctua-worker", "--coordinator", address(),
-                                   "--token-file", token_file(), "--name", name,
+                                   "--token-file", worker_token_file(), "--name", name,
                                    "--sample-log", dir_ + "/samples-" + name + ".jsonl",
                                    "--final-state-dir", final_state_dir(), "--threads", "1",
                                    "--bucket-mb", "0.001", "--coordinator-timeout", "60",

@@ -86,8 +86,10 @@ class Cluster {
   ~Cluster();
 
   const std::string& dir() const { return dir_; }
+  // The jobs token (`noctua job`, Submit, Get) and the workers' own (rpc/token.h).
   const std::string& token() const { return token_; }
   std::string token_file() const { return dir_ + "/token"; }
+  std::string worker_token_file() const { return dir_ + "/worker-token"; }
   int port() const { return port_; }
   std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
   std::string coordinator_log() const { return dir_ + "/coordinator.log"; }
@@ -113,7 +115,7 @@ class Cluster {
  private:
   std::unique_ptr<v1::Jobs::Stub> Stub();
 
-  std::string dir_, token_;
+  std::string dir_, token_, worker_token_;
   int port_ = 0;
   std::unique_ptr<Process> coordinator_;
   int coordinator_starts_ = 0;

@@ -137,12 +137,12 @@ section_nccl() {
   rm -rf "$s"; mkdir -p "$s"
   "$bin/noctua-coordinator" --listen 127.0.0.1:0 --port-file "$s/port" --state-dir "$s/state" \
     > "$s/coordinator.log" 2>&1 & cpid=$!
-  for _ in $(seq 100); do [ -s "$s/port" ] && [ -s "$s/state/token" ] && break; sleep 0.1; done
+  for _ in $(seq 100); do [ -s "$s/port" ] && [ -s "$s/state/worker-token" ] && break; sleep 0.1; done
   local J=("$bin/noctua" --config "$work/small.json" --set train.batch_size=4 --set train.epochs=1
            job --coordinator "127.0.0.1:$(cat "$s/port")" --token-file "$s/state/token")
   job=$("${J[@]}" submit --model joint --data "$work/small" --samples 16 --checkpoint-dir "$s/ck" \
           --min-workers 1)
-  "$bin/noctua-worker" --coordinator "127.0.0.1:$(cat "$s/port")" --token-file "$s/state/token" \
+  "$bin/noctua-worker" --coordinator "127.0.0.1:$(cat "$s/port")" --token-file "$s/state/worker-token" \
     --job "$job" --name gpu0 --device "$dev" > "$s/worker.log" 2>&1 & wpid=$!
   bounded "${J[@]}" watch "$job" 2>&1 | tail -n 5 | tee "$out/nccl.log"
   "${J[@]}" status "$job" >> "$out/nccl.log" 2>&1

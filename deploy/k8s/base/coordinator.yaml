@@ -1,6 +1,7 @@
 # noctua-coordinator: one replica (its journal has one writer), Recreate so an old pod has
 # released the state volume before the new one starts. Workers and `noctua job` reach it at
-# noctua-coordinator:50051; every RPC carries the token from the noctua-token Secret.
+# noctua-coordinator:50051; every RPC carries its role's token from the noctua-token Secret
+# (`noctua job`: key token; workers: key worker-token).
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -37,6 +38,7 @@ spec:
             - --listen=0.0.0.0:50051
             - --state-dir=/var/lib/noctua/state
             - --token-file=/etc/noctua/token/token
+            - --worker-token-file=/etc/noctua/token/worker-token
             - --verify-checkpoints=crc32
             - --data-root=/shared/data
             - --checkpoint-root=/shared/checkpoints
@@ -85,6 +87,9 @@ spec:
           secret:
             secretName: noctua-token
             defaultMode: 0440
+            items:
+              - {key: token, path: token}
+              - {key: worker-token, path: worker-token}
 ---
 apiVersion: v1
 kind: Service

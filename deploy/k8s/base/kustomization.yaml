@@ -18,10 +18,13 @@ configMapGenerator:
     files:
       - config.json
 secretGenerator:
-  # secrets/token is made by ../make-token.sh (32 random bytes, hex) and never committed.
+  # One token per role (docs/distributed.md, "Security"), made by ../make-token.sh (32 random
+  # bytes, hex each) and never committed; each pod mounts only the keys its role needs.
   - name: noctua-token
     files:
       - token=secrets/token
+      - worker-token=secrets/worker-token
+      - localize-token=secrets/localize-token
 generatorOptions:
   # Stable names: the training kustomization refers to them from another build.
   disableNameSuffixHash: true

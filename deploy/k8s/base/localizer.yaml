@@ -40,7 +40,7 @@ spec:
             - --listen=0.0.0.0:50052
             - --workers=4
             - --queue-size=64
-            - --token-file=/etc/noctua/token/token
+            - --token-file=/etc/noctua/token/localize-token
             - --metrics-port=9102
             - --metrics-address=0.0.0.0
           ports:
@@ -98,6 +98,8 @@ spec:
           secret:
             secretName: noctua-token
             defaultMode: 0440
+            items:
+              - {key: localize-token, path: localize-token}
         - name: config
           configMap:
             name: noctua-config

@@ -40,7 +40,7 @@ spec:
           command: [noctua-worker]
           args:
             - --coordinator=noctua-coordinator:50051
-            - --token-file=/etc/noctua/token/token
+            - --token-file=/etc/noctua/token/worker-token
             - --job=$(NOCTUA_JOB)
             - --name=$(POD_NAME)
             - --host=$(POD_IP)
@@ -95,6 +95,8 @@ spec:
           secret:
             secretName: noctua-token
             defaultMode: 0440
+            items:
+              - {key: worker-token, path: worker-token}
         - name: dshm
           emptyDir:
             medium: Memory
