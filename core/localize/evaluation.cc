@@ -50,6 +50,8 @@ class SourceCache {
     NOCTUA_ASSIGN_OR_RETURN(std::shared_ptr<const PreparedFrame> p,
                             loc.Prepare(f, FrameRole::kSource));
     phases->prepare += MsSince(t0);
+    phases->prepare_disparity += p->timings().disparity_ms;
+    phases->prepare_networks += p->timings().networks_ms;
     order_.emplace_front(v, p);
     index_[v] = order_.begin();
     if (order_.size() > capacity_) {
@@ -87,6 +89,8 @@ nlohmann::json SummaryJson(const PathErrorSummary& s) {
 nlohmann::json PhasesJson(const EvalPhaseMs& p) {
   return {{"read", p.read},
           {"prepare", p.prepare},
+          {"prepare_disparity", p.prepare_disparity},
+          {"prepare_networks", p.prepare_networks},
           {"match", p.match},
           {"match_networks", p.match_networks},
           {"match_matching", p.match_matching},
@@ -102,6 +106,8 @@ double MatchShare(double total, double source, double target) {
 EvalPhaseMs& EvalPhaseMs::operator+=(const EvalPhaseMs& o) {
   read += o.read;
   prepare += o.prepare;
+  prepare_disparity += o.prepare_disparity;
+  prepare_networks += o.prepare_networks;
   match += o.match;
   match_networks += o.match_networks;
   match_matching += o.match_matching;
@@ -111,9 +117,10 @@ EvalPhaseMs& EvalPhaseMs::operator+=(const EvalPhaseMs& o) {
 
 std::string FormatPhases(const EvalPhaseMs& p) {
   return fmt::format(
-      "read {:.1f} ms, prepare {:.1f} ms, match {:.1f} ms (networks {:.1f}, matching {:.1f}, "
-      "RANSAC {:.1f})",
-      p.read, p.prepare, p.match, p.match_networks, p.match_matching, p.match_ransac);
+      "read {:.1f} ms, prepare {:.1f} ms (disparity {:.1f}, networks {:.1f}), match {:.1f} ms "
+      "(networks {:.1f}, matching {:.1f}, RANSAC {:.1f})",
+      p.read, p.prepare, p.prepare_disparity, p.prepare_networks, p.match, p.match_networks,
+      p.match_matching, p.match_ransac);
 }
 
 std::string_view DarknessName(Darkness d) {
@@ -177,6 +184,8 @@ StatusOr<MethodEvaluation> Evaluate(const Localizer& localizer, const UtiasDatas
     NOCTUA_ASSIGN_OR_RETURN(std::shared_ptr<const PreparedFrame> tgt,
                             localizer.Prepare(tf, FrameRole::kTarget));
     o.phases.prepare += MsSince(t);
+    o.phases.prepare_disparity += tgt->timings().disparity_ms;
+    o.phases.prepare_networks += tgt->timings().networks_ms;
     t = std::chrono::steady_clock::now();
     NOCTUA_ASSIGN_OR_RETURN(LocalizationResult r, localizer.Match(*src, *tgt, config.ransac));
     o.phases.match = MsSince(t);
@@ -210,9 +219,15 @@ StatusOr<MethodEvaluation> Evaluate(const Localizer& localizer, const UtiasDatas
   out.mean_ms = samples.empty() ? 0 : total_ms / static_cast<double>(samples.size());
   if (!samples.empty()) {
     const double n = static_cast<double>(samples.size());
-    out.mean_phases = EvalPhaseMs{phase_sums.read / n,           phase_sums.prepare / n,
-                                  phase_sums.match / n,          phase_sums.match_networks / n,
-                                  phase_sums.match_matching / n, phase_sums.match_ransac / n};
+    EvalPhaseMs& m = out.mean_phases;
+    m.read = phase_sums.read / n;
+    m.prepare = phase_sums.prepare / n;
+    m.prepare_disparity = phase_sums.prepare_disparity / n;
+    m.prepare_networks = phase_sums.prepare_networks / n;
+    m.match = phase_sums.match / n;
+    m.match_networks = phase_sums.match_networks / n;
+    m.match_matching = phase_sums.match_matching / n;
+    m.match_ransac = phase_sums.match_ransac / n;
   }
   return out;
 }

@@ -36,11 +36,14 @@ struct EvalOptions {
 
 // Where one pair's wall time went, measured by Evaluate around the Localizer's calls (so for
 // any localizer, local or remote): reading and decoding images, Prepare of the frames (a map
-// keyframe only when the cache misses it), Match; and, within Match, what the localizer
-// charged to its networks, matching and RANSAC (StageTimings; 0 where it reports none).
+// keyframe only when the cache misses it), Match; and what the localizer charged to stages
+// (StageTimings; 0 where it reports none): within Prepare, the frames' stereo matching and
+// networks; within Match, its networks, matching and RANSAC.
 struct EvalPhaseMs {
   double read = 0;
   double prepare = 0;
+  double prepare_disparity = 0;
+  double prepare_networks = 0;
   double match = 0;
   double match_networks = 0;
   double match_matching = 0;
@@ -70,8 +73,8 @@ struct MethodEvaluation {
   EvalPhaseMs mean_phases;  // the mean over pairs of PairOutcome::phases
 };
 
-// "read 3 ms, prepare 40 ms, match 350 ms (networks 300, matching 30, RANSAC 20)": a line for
-// logs.
+// "read 3 ms, prepare 40 ms (disparity 30, networks 0), match 350 ms (networks 300, matching
+// 30, RANSAC 20)": a line for logs.
 std::string FormatPhases(const EvalPhaseMs& p);
 
 // progress(done, total) is called after each pair.

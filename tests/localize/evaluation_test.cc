@@ -22,12 +22,14 @@ constexpr double kPrepareMs = 15;  // waited in every Prepare
 constexpr double kMatchMs = 25;    // waited in every Match
 // Stage timings the frames and Match report: Match's result carries the frames' own too, as
 // LearnedLocalizer's does.
-constexpr double kFrameNetworksMs = 4, kFrameMatchingMs = 0, kFrameRansacMs = 0;
+constexpr double kFrameDisparityMs = 6, kFrameNetworksMs = 4, kFrameMatchingMs = 0,
+                 kFrameRansacMs = 0;
 constexpr double kMatchNetworksMs = 7, kMatchMatchingMs = 3, kMatchRansacMs = 2;
 
 class TimedFrame final : public PreparedFrame {
  public:
   TimedFrame(FrameRole role, int w, int h) : role_(role), w_(w), h_(h) {
+    timings_.disparity_ms = kFrameDisparityMs;
     timings_.networks_ms = kFrameNetworksMs;
     timings_.matching_ms = kFrameMatchingMs;
     timings_.ransac_ms = kFrameRansacMs;
@@ -95,6 +97,9 @@ TEST(EvaluationTest, ChargesEachPairsTimeToReadingPreparingAndMatching) {
     const VertexId& v = manifest.test[i].source;
     const bool miss = first_use.emplace(std::make_pair(v.run, v.pose), static_cast<int>(i)).second;
     EXPECT_GE(p.prepare, (miss ? 2 : 1) * kPrepareMs);
+    // The frames' own stages: the live frame's always, the keyframe's on its first use.
+    EXPECT_DOUBLE_EQ(p.prepare_disparity, (miss ? 2 : 1) * kFrameDisparityMs);
+    EXPECT_DOUBLE_EQ(p.prepare_networks, (miss ? 2 : 1) * kFrameNetworksMs);
     EXPECT_GE(p.match, kMatchMs);
     EXPECT_GT(p.read, 0.0);  // two PNGs a frame
     EXPECT_LE(p.read + p.prepare + p.match, e->pairs[i].ms + 1e-6);
@@ -111,6 +116,7 @@ TEST(EvaluationTest, ChargesEachPairsTimeToReadingPreparingAndMatching) {
   EXPECT_NEAR(e->mean_phases.prepare, sum.prepare / n, 1e-9);
   EXPECT_NEAR(e->mean_phases.match, sum.match / n, 1e-9);
   EXPECT_NEAR(e->mean_phases.read, sum.read / n, 1e-9);
+  EXPECT_NEAR(e->mean_phases.prepare_disparity, sum.prepare_disparity / n, 1e-9);
 
   // The JSON carries the same figures, per pair and as the method's mean.
   const nlohmann::json j = nlohmann::json::parse(EvaluationsToJson({*e}));
