@@ -45,6 +45,16 @@ room() {  # room SECONDS WHAT
   log "skipped: $2 (only $1 s left before the deadline)"; return 1
 }
 log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
+# budget REQUESTED RESERVE: the training seconds to ask for: without a request, what the
+# deadline leaves after RESERVE seconds (for the evaluations); a request is capped 40 s short
+# of the deadline, for a training's start-up (about 10 s), its last step and its checkpoint:
+# else run.sh's deadline kills it before its final checkpoint (2026-12-21: all three rows of a
+# first call, which then resumed from their last periodic checkpoint).
+budget() {
+  if [ -z "$1" ]; then echo $(( $(left) - $2 )); return; fi
+  local cap=$(( $(left) - 40 ))
+  if [ "$1" -gt "$cap" ]; then echo "$cap"; else echo "$1"; fi
+}
 
 {
   prebuilt_unpack || exit 1
@@ -85,7 +95,7 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
   rest="${NOCTUA_RESULTS_REST:-transnet,transnet-after-featnet,sumlog,sumlog-e,mlp-e}"
   if [ ! -f "$res/train/featnet/featnet.ckpt" ] || [ ! -f "$res/train/joint/joint.ckpt" ]; then
     # What the deadline leaves after 25 s of start-up and about 90 s of evaluation.
-    t="${train_s:-$(( $(left) - 90 ))}"
+    t="$(budget "$train_s" 90)"
     room "$t" "training $first" && log "training $first for $t s each" &&
     "${R[@]}" --phases train --only "$first" --jobs 3 --train-seconds "$t" \
       --deadline-s "$(left)" | grep -v '^== .*: done$' | tail -n 8
@@ -102,14 +112,14 @@ log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
     done
     touch "$res/train/.extended"
     n=$(( $(tr -cd , <<< "$extend" | wc -c) + 1 ))
-    t="${train_s:-$(( $(left) - 170 ))}"
+    t="$(budget "$train_s" 170)"
     room "$t" "continuing $extend" && log "continuing $extend for $t s more each" &&
     "${R[@]}" --phases train --only "$extend" --jobs "$n" --train-seconds "$t" \
       --deadline-s "$(left)" | grep -v '^== .*: done$' | tail -n 8
     room "$(left)" "evaluating $extend" &&
     "${R[@]}" --phases eval --only "$extend" --jobs 6 --deadline-s "$(left)" | tail -n 4
   elif [ -f "$res/train/featnet/featnet.ckpt" ]; then
-    t="${train_s:-$(( $(left) - 120 ))}"
+    t="$(budget "$train_s" 120)"
     room "$t" "training $rest" &&
     log "training $rest for $t s each (in front of the trained FeatNet)" &&
     "${R[@]}" --phases train --only "$rest" --jobs 5 --train-seconds "$t" \
