@@ -81,10 +81,12 @@ std::string DefaultName() {
   return fmt::format("{}:{}", host, ::getpid());
 }
 
-v1::WorkerScope ScopeOf(const std::string& job, const std::string& worker, int64_t round) {
+v1::WorkerScope ScopeOf(const std::string& job, const std::string& worker, const std::string& key,
+                        int64_t round) {
   v1::WorkerScope s;
   s.set_job_id(job);
   s.set_worker_id(worker);
+  s.set_member_key(key);
   s.set_round(round);
   return s;
 }
@@ -157,7 +159,8 @@ Status Worker::Run() {
       default:
         return InternalError("Join: unexpected outcome");
     }
-    const v1::WorkerScope scope = ScopeOf(joined->job_id(), worker_id_, joined->round());
+    const v1::WorkerScope scope =
+        ScopeOf(joined->job_id(), worker_id_, member_key_, joined->round());
     RoundResult r = RunRound(*joined);
     switch (r.kind) {
       case RoundResult::kDone:
@@ -191,7 +194,7 @@ Status Worker::Run() {
         return r.status;
     }
   }
-  LeaveQuietly(ScopeOf(job_id_, worker_id_, 0), "stop requested", false);
+  LeaveQuietly(ScopeOf(job_id_, worker_id_, member_key_, 0), "stop requested", false);
   return Status::Ok();
 }
 
@@ -200,6 +203,7 @@ StatusOr<v1::JoinResponse> Worker::JoinUntilAssigned(int64_t failed_round,
                                                       int64_t unloadable_restore_step) {
   v1::JoinRequest req;
   req.set_worker_id(worker_id_);
+  req.set_member_key(member_key_);
   req.set_name(options_.name);
   req.set_job_id(!options_.job_id.empty() ? options_.job_id : job_id_);
   req.set_host(options_.host);
@@ -213,7 +217,9 @@ StatusOr<v1::JoinResponse> Worker::JoinUntilAssigned(int64_t failed_round,
     NOCTUA_ASSIGN_OR_RETURN(v1::JoinResponse resp,
                             client_.Join(req, [this] { return stop_.load(); }));
     worker_id_ = resp.worker_id();
+    member_key_ = resp.member_key();
     req.set_worker_id(worker_id_);
+    req.set_member_key(member_key_);
     req.set_failed_round(0);
     req.set_unloadable_restore_step(0);
     req.clear_reason();
@@ -277,7 +283,7 @@ Status Worker::PrepareModel(const v1::JoinResponse& a, const NoctuaConfig& confi
 }
 
 Worker::RoundResult Worker::RunRound(const v1::JoinResponse& a) {
-  const v1::WorkerScope scope = ScopeOf(a.job_id(), worker_id_, a.round());
+  const v1::WorkerScope scope = ScopeOf(a.job_id(), worker_id_, member_key_, a.round());
   heartbeat_.SetScope(scope, a.heartbeat_interval_s());
   spdlog::info("job {} round {}: rank {} of {}, from {}", a.job_id(), a.round(), a.rank(),
                a.world_size(),
@@ -306,7 +312,7 @@ Worker::RoundResult Worker::RunRound(const v1::JoinResponse& a) {
     result = Train(a, scope, *config, group->get());
     reaper_.Discard(std::move(*group));
   }
-  heartbeat_.SetScope(ScopeOf(a.job_id(), worker_id_, 0), a.heartbeat_interval_s());
+  heartbeat_.SetScope(ScopeOf(a.job_id(), worker_id_, member_key_, 0), a.heartbeat_interval_s());
   return result;
 }
 

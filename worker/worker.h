@@ -91,6 +91,7 @@ class Worker {
   GroupReaper reaper_;
   std::atomic<bool> stop_{false};
   std::string worker_id_;
+  std::string member_key_;  // Join's proof that worker_id_ is this worker's (never logged)
   std::string job_id_;  // the job being served
   std::unique_ptr<DataParallelModel> model_;
   FILE* sample_log_ = nullptr;

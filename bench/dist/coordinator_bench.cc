@@ -60,6 +60,7 @@ class Fixture {
         auto resp = coordinator_->store()->Join(r, std::chrono::milliseconds(5000), {});
         scopes_[static_cast<size_t>(resp->rank())].set_job_id(job_);
         scopes_[static_cast<size_t>(resp->rank())].set_worker_id(resp->worker_id());
+        scopes_[static_cast<size_t>(resp->rank())].set_member_key(resp->member_key());
         scopes_[static_cast<size_t>(resp->rank())].set_round(resp->round());
       });
     }

@@ -11,6 +11,7 @@
 
 #include "core/util/files.h"
 #include "rpc/file_crc.h"
+#include "rpc/token.h"
 
 namespace noctua {
 namespace {
@@ -296,6 +297,14 @@ std::string JobStore::NewWorkerId() {
 
 void JobStore::ForgetWorker(const std::string& id) { workers_.erase(id); }
 
+Status JobStore::CheckKey(const Worker& w, const std::string& key) {
+  if (ConstantTimeEquals(key, w.key)) return Status::Ok();
+  return PermissionDeniedError(fmt::format(
+      "worker '{}': {} member key (the id belongs to the worker Join gave it to; join without "
+      "a worker_id to be given one)",
+      w.id, key.empty() ? "no" : "wrong"));
+}
+
 Status JobStore::SetTerminal(Job* job, v1::JobState state, const std::string& why) {
   v1::JournalRecord rec;
   rec.set_job_id(job->id);
@@ -486,6 +495,7 @@ StatusOr<std::pair<JobStore::Job*, JobStore::Worker*>> JobStore::CheckMember(
     return AbortedError(fmt::format(
         "unknown worker '{}' (the coordinator may have restarted): join again", scope.worker_id()));
   }
+  NOCTUA_RETURN_IF_ERROR(CheckKey(wit->second, scope.member_key()));
   auto jit = jobs_.find(scope.job_id());
   if (jit == jobs_.end()) return NotFoundError("no job " + scope.job_id());
   Job* job = jit->second.get();
@@ -507,6 +517,7 @@ StatusOr<std::pair<JobStore::Job*, JobStore::Worker*>> JobStore::CheckMember(
 void JobStore::FillAssigned(const Job& job, const Worker& w, v1::JoinResponse* out) const {
   out->set_outcome(v1::JoinResponse::ASSIGNED);
   out->set_worker_id(w.id);
+  out->set_member_key(w.key);
   out->set_job_id(job.id);
   *out->mutable_spec() = job.spec;
   out->set_round(job.round);
@@ -649,8 +660,23 @@ StatusOr<v1::JoinResponse> JobStore::Join(const v1::JoinRequest& req,
   }
   std::unique_lock<std::mutex> lock(mu_);
   if (shutting_down_) return UnavailableError("coordinator is shutting down");
-  const std::string id = req.worker_id().empty() ? NewWorkerId() : req.worker_id();
+  // The id is the coordinator's to give: a known one only to the caller holding its key. An
+  // id it does not know (it restarted, or forgot a dead worker) is taken back with a new key.
+  std::string id = req.worker_id();
+  if (auto known = workers_.find(id); !id.empty() && known != workers_.end()) {
+    NOCTUA_RETURN_IF_ERROR(CheckKey(known->second, req.member_key()));
+  } else if (id.empty()) {
+    id = NewWorkerId();
+  }
   Worker& w = workers_[id];
+  if (w.key.empty()) {
+    StatusOr<std::string> key = GenerateToken();
+    if (!key.ok()) {
+      workers_.erase(id);
+      return key.status().WithContext("member key");
+    }
+    w.key = *key;
+  }
   w.id = id;
   w.name = req.name().empty() ? id : req.name().substr(0, 128);
   w.host = req.host();
@@ -678,6 +704,7 @@ StatusOr<v1::JoinResponse> JobStore::Join(const v1::JoinRequest& req,
 
   v1::JoinResponse resp;
   resp.set_worker_id(id);
+  resp.set_member_key(w.key);
   Job* job = nullptr;
   if (!req.job_id().empty()) {
     auto it = jobs_.find(req.job_id());
@@ -762,6 +789,7 @@ StatusOr<v1::HeartbeatResponse> JobStore::Heartbeat(const v1::HeartbeatRequest& 
     return AbortedError(fmt::format(
         "unknown worker '{}' (the coordinator may have restarted): join again", scope.worker_id()));
   }
+  NOCTUA_RETURN_IF_ERROR(CheckKey(wit->second, scope.member_key()));
   auto jit = jobs_.find(scope.job_id());
   if (jit == jobs_.end()) return NotFoundError("no job " + scope.job_id());
   Job* job = jit->second.get();
@@ -923,6 +951,7 @@ Status JobStore::Leave(const v1::LeaveRequest& req) {
   std::lock_guard<std::mutex> lock(mu_);
   auto wit = workers_.find(req.scope().worker_id());
   if (wit == workers_.end()) return Status::Ok();  // already forgotten
+  NOCTUA_RETURN_IF_ERROR(CheckKey(wit->second, req.scope().member_key()));
   Worker w = wit->second;
   Job* job = nullptr;
   if (!w.job_id.empty()) job = jobs_.at(w.job_id).get();

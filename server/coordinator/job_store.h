@@ -104,6 +104,7 @@ class JobStore {
   enum class WorkerState { kIdle, kWaiting, kMember, kRejoining };
   struct Worker {
     std::string id, name, host, device, job_id;
+    std::string key;  // the member key Join gave it (random; compared in constant time)
     WorkerState state = WorkerState::kIdle;
     int64_t join_seq = 0;  // order of arrival in the job's waiting list; lower = earlier rank
     int rank = -1;
@@ -177,6 +178,8 @@ class JobStore {
   Job* PickJobFor(const Worker& w);
   // Checks a member's scope: the job and worker on success.
   StatusOr<std::pair<Job*, Worker*>> CheckMember(const v1::WorkerScope& scope);
+  // OK when `key` is the member key Join gave `w`; PERMISSION_DENIED otherwise.
+  static Status CheckKey(const Worker& w, const std::string& key);
   void FillAssigned(const Job& job, const Worker& w, v1::JoinResponse* out) const;
   const std::vector<int64_t>& Permutation(Job* job, int64_t epoch);
   std::string NewWorkerId();

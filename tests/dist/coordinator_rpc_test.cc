@@ -265,16 +265,19 @@ TEST_F(CoordinatorRpcTest, StaleRoundIsRefusedOverTheWire) {
     *req.mutable_spec() = GoodSpec();
     ASSERT_TRUE(jobs->SubmitJob(&ctx, req, &submitted).ok());
   }
+  std::string key;  // w1's member key, from its first Join
   auto join = [&](const std::string& id, int64_t failed_round) {
     grpc::ClientContext ctx;
     Context(&ctx, kToken);
     v1::JoinRequest req;
     req.set_worker_id(id);
+    req.set_member_key(key);
     req.set_job_id(submitted.job_id());
     req.set_failed_round(failed_round);
     req.set_wait_ms(3000);
     v1::JoinResponse resp;
     EXPECT_TRUE(workers->Join(&ctx, req, &resp).ok());
+    key = resp.member_key();
     return resp;
   };
   auto assignment = [&](int64_t round) {
@@ -283,6 +286,7 @@ TEST_F(CoordinatorRpcTest, StaleRoundIsRefusedOverTheWire) {
     v1::GetAssignmentRequest req;
     req.mutable_scope()->set_job_id(submitted.job_id());
     req.mutable_scope()->set_worker_id("w1");
+    req.mutable_scope()->set_member_key(key);
     req.mutable_scope()->set_round(round);
     v1::Assignment resp;
     return workers->GetAssignment(&ctx, req, &resp);
@@ -301,6 +305,7 @@ TEST_F(CoordinatorRpcTest, StaleRoundIsRefusedOverTheWire) {
   v1::StoreSetRequest set;
   set.mutable_scope()->set_job_id(submitted.job_id());
   set.mutable_scope()->set_worker_id("w1");
+  set.mutable_scope()->set_member_key(key);
   set.mutable_scope()->set_round(first.round());
   set.set_key("rank_0");
   v1::StoreSetResponse set_resp;

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <map>
 #include <set>
 #include <thread>
 
@@ -65,6 +66,7 @@ class JobStoreTest : public ::testing::Test {
                         int64_t failed_round = 0, int64_t unloadable_restore_step = 0) {
     v1::JoinRequest r;
     r.set_worker_id(worker_id);
+    r.set_member_key(keys_[worker_id]);
     r.set_name(worker_id);
     r.set_job_id(job);
     r.set_host("127.0.0.1");
@@ -73,12 +75,15 @@ class JobStoreTest : public ::testing::Test {
     if (unloadable_restore_step > 0) r.set_reason("crc32 mismatch (test)");
     auto resp = store_->Join(r, milliseconds(0), {});
     EXPECT_TRUE(resp.ok()) << resp.status();
+    if (resp.ok()) keys_[resp->worker_id()] = resp->member_key();
     return resp.ok() ? *resp : v1::JoinResponse();
   }
-  static v1::WorkerScope Scope(const std::string& job, const std::string& w, int64_t round) {
+  // A scope of worker `w` with the member key its last Join returned.
+  v1::WorkerScope Scope(const std::string& job, const std::string& w, int64_t round) {
     v1::WorkerScope s;
     s.set_job_id(job);
     s.set_worker_id(w);
+    s.set_member_key(keys_[w]);
     s.set_round(round);
     return s;
   }
@@ -108,6 +113,7 @@ class JobStoreTest : public ::testing::Test {
   }
 
   std::string dir_;
+  std::map<std::string, std::string> keys_;  // worker id -> the member key Join gave it
   std::chrono::steady_clock::time_point now_{std::chrono::hours(1000)};
   JobPathRoots roots_;
   int64_t compact_after_ = 2000;
@@ -210,6 +216,58 @@ TEST_F(JobStoreTest, MissedHeartbeatEndsTheRoundAndSurvivorsReform) {
   EXPECT_EQ(a.round(), 2);
   EXPECT_EQ(a.world_size(), 1);
   EXPECT_EQ(store_->Get(job)->rounds_started(), 2);
+}
+
+// A worker id is bound to the caller Join gave it to: another holder of the worker token who
+// names it (to abandon the round as that worker, heartbeat for it, make it leave, or use its
+// store) without its member key is PERMISSION_DENIED and changes nothing.
+TEST_F(JobStoreTest, AWorkerIdOpensNothingWithoutItsMemberKey) {
+  const std::string job = Submit(Spec(1, 1));
+  const v1::JoinResponse a = Join("");  // the coordinator picks the id
+  ASSERT_EQ(a.outcome(), v1::JoinResponse::ASSIGNED);
+  ASSERT_FALSE(a.worker_id().empty());
+  ASSERT_EQ(a.member_key().size(), 64u);  // 32 random bytes, hex
+  const std::string id = a.worker_id();
+  for (const std::string& key : {std::string(), std::string(64, '0'), a.member_key() + "x"}) {
+    SCOPED_TRACE(key.empty() ? "no key" : key);
+    v1::JoinRequest impostor;
+    impostor.set_worker_id(id);
+    impostor.set_member_key(key);
+    impostor.set_job_id(job);
+    impostor.set_failed_round(a.round());  // would end the round for everyone
+    EXPECT_EQ(store_->Join(impostor, milliseconds(0), {}).status().code(),
+              StatusCode::kPermissionDenied);
+    v1::WorkerScope scope = Scope(job, id, a.round());
+    scope.set_member_key(key);
+    v1::HeartbeatRequest beat;
+    *beat.mutable_scope() = scope;
+    EXPECT_EQ(store_->Heartbeat(beat).status().code(), StatusCode::kPermissionDenied);
+    v1::GetAssignmentRequest get;
+    *get.mutable_scope() = scope;
+    EXPECT_EQ(store_->GetAssignment(get).status().code(), StatusCode::kPermissionDenied);
+    EXPECT_EQ(store_->StoreScope(scope).status().code(), StatusCode::kPermissionDenied);
+    v1::LeaveRequest leave;
+    *leave.mutable_scope() = scope;
+    const Status left = store_->Leave(leave);
+    EXPECT_EQ(left.code(), StatusCode::kPermissionDenied);
+    EXPECT_EQ(left.message().find(a.member_key()), std::string::npos) << left;
+  }
+  // The round is intact and the member, with its key, still in it.
+  auto st = store_->Get(job);
+  ASSERT_TRUE(st.ok()) << st.status();
+  EXPECT_EQ(st->round(), a.round());
+  ASSERT_EQ(st->members_size(), 1);
+  EXPECT_EQ(st->members(0).worker_id(), id);
+  EXPECT_TRUE(Beat(job, id, a.round()).ok());
+  v1::GetAssignmentRequest get;
+  *get.mutable_scope() = Scope(job, id, a.round());
+  EXPECT_TRUE(store_->GetAssignment(get).ok());
+  // After a restart the coordinator knows no key: the worker takes its id back with a new one.
+  Reopen();
+  const v1::JoinResponse again = Join(id, job);
+  EXPECT_EQ(again.worker_id(), id);
+  EXPECT_FALSE(again.member_key().empty());
+  EXPECT_NE(again.member_key(), a.member_key());
 }
 
 TEST_F(JobStoreTest, StaleRoundsAndStrangersAreRefused) {

@@ -264,6 +264,7 @@ class RpcStoreTest : public ::testing::Test {
     for (int i = 0; i < 10; ++i) {
       auto resp = client_->Join(r, {});
       EXPECT_TRUE(resp.ok()) << resp.status();
+      if (resp.ok()) r.set_member_key(resp->member_key());  // the id is ours from now on
       if (!resp.ok() || resp->outcome() != v1::JoinResponse::WAIT) return resp.ok() ? *resp : v1::JoinResponse();
     }
     return v1::JoinResponse();
@@ -272,6 +273,7 @@ class RpcStoreTest : public ::testing::Test {
     v1::WorkerScope s;
     s.set_job_id(j.job_id());
     s.set_worker_id(j.worker_id());
+    s.set_member_key(j.member_key());
     s.set_round(j.round());
     return s;
   }
