@@ -18,11 +18,13 @@ struct RpcFlags {
   bool tls = false;
   std::string tls_ca;
   std::string tls_server_name;
+  std::string tls_client_cert, tls_client_key;  // mutual TLS (rpc/tls.h)
   double timeout_s = 120;
   double wait_s = 0;  // how long to wait for a starting server to serve a model
 };
 
-// Adds --server, --token-file, --tls, --tls-ca, --tls-server-name, --timeout and --wait to `cmd`;
+// Adds --server, --token-file, --tls, --tls-ca, --tls-server-name, --tls-client-cert,
+// --tls-client-key, --timeout and --wait to `cmd`;
 // `server_help` describes what --server does for this command. `flags` must outlive `cmd`.
 void AddRpcFlags(CLI::App* cmd, const std::string& server_help, RpcFlags* flags);
 

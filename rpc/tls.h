@@ -15,21 +15,30 @@
 
 namespace noctua {
 
+// Mutual TLS (the production setting, docs/deploy.md): a server given client_ca accepts only
+// callers that present a certificate signed by it, and a client given client_cert/client_key
+// presents one; the bearer token of rpc/token.h is still checked on top.
 struct TlsFlags {
   std::string cert;         // server: PEM certificate chain
   std::string key;          // server: PEM private key
+  std::string client_ca;    // server: PEM roots of the client certificates it requires (mTLS)
   std::string ca;           // client: PEM roots to trust (enables TLS on the client)
   std::string server_name;  // client: expected name in the server's certificate
   bool system_roots = false;  // client: TLS with the system's roots when no ca is given
+  std::string client_cert;  // client: PEM certificate chain it presents (mTLS)
+  std::string client_key;   // client: PEM private key of client_cert
 };
 
-// --tls-cert/--tls-key on a server; --tls-ca/--tls-server-name on a client (`peer` names
-// the server in the help text: "coordinator", "localizer").
+// --tls-cert/--tls-key/--tls-client-ca on a server; --tls-ca/--tls-server-name and
+// --tls-client-cert/--tls-client-key on a client (`peer` names the server in the help text:
+// "coordinator", "localizer").
 void AddServerTlsFlags(CLI::App* app, TlsFlags* flags);
 void AddClientTlsFlags(CLI::App* app, TlsFlags* flags, const std::string& peer);
 
-// TLS credentials when cert and key are set, insecure ones when neither is;
-// INVALID_ARGUMENT naming the flag when only one is set or a file cannot be read.
+// TLS credentials when cert and key are set (requiring and verifying client certificates
+// when client_ca is set too), insecure ones when none is; INVALID_ARGUMENT naming the flag
+// when only one of cert and key is set, client_ca is set without them, or a file cannot be
+// read.
 StatusOr<std::shared_ptr<grpc::ServerCredentials>> MakeServerCredentials(const TlsFlags& tls);
 
 // What a client channel's TLS needs, its files read: the roots as PEM text, or the system's.
@@ -37,8 +46,12 @@ struct ClientTls {
   bool enabled = false;
   std::string root_pem;     // empty with enabled: the system's roots
   std::string server_name;  // override of the name checked in the certificate
+  std::string cert_chain_pem;   // mTLS: the client's certificate (empty: none presented)
+  std::string private_key_pem;  // mTLS: its key
 };
-// Reads tls.ca; INVALID_ARGUMENT naming --tls-ca when it cannot be read.
+// Reads tls.ca and the client certificate and key; INVALID_ARGUMENT naming the flag when a
+// file cannot be read, only one of client_cert and client_key is set, or they are set without
+// TLS (no ca and no system roots).
 StatusOr<ClientTls> LoadClientTls(const TlsFlags& tls);
 
 struct ChannelOptions {

@@ -355,6 +355,66 @@ TEST_F(CoordinatorRpcTest, TlsWithTheTokenWorksAndPlaintextIsRejected) {
   EXPECT_FALSE(MakeServerCredentials(no_key).ok());  // key missing
 }
 
+// Mutual TLS: with --tls-client-ca the coordinator serves only callers presenting a
+// certificate that CA signed; the token is still needed on top.
+TEST_F(CoordinatorRpcTest, MutualTlsServesOnlyClientsWithACertificateOfItsCa) {
+  auto self_signed = [&](const std::string& name, const std::string& san) {
+    const std::string cmd = "openssl req -x509 -newkey rsa:2048 -nodes -keyout " + dir_ + "/" +
+                            name + ".key -out " + dir_ + "/" + name + ".pem -days 1 -subj /CN=" +
+                            name + (san.empty() ? "" : " -addext subjectAltName=" + san) +
+                            " >/dev/null 2>&1";
+    return std::system(cmd.c_str()) == 0;
+  };
+  ASSERT_TRUE(self_signed("localhost", "DNS:localhost,IP:127.0.0.1")) << "openssl";
+  ASSERT_TRUE(self_signed("robot", ""));     // the client CA: a self-signed cert is its own root
+  ASSERT_TRUE(self_signed("stranger", ""));  // a certificate the coordinator does not trust
+  TlsFlags server_tls;
+  server_tls.cert = dir_ + "/localhost.pem";
+  server_tls.key = dir_ + "/localhost.key";
+  server_tls.client_ca = dir_ + "/robot.pem";
+  auto creds = MakeServerCredentials(server_tls);
+  ASSERT_TRUE(creds.ok()) << creds.status();
+  Start(*creds);
+  auto list = [&](const std::string& client) {
+    TlsFlags tls;
+    tls.ca = dir_ + "/localhost.pem";
+    tls.server_name = "localhost";
+    if (!client.empty()) {
+      tls.client_cert = dir_ + "/" + client + ".pem";
+      tls.client_key = dir_ + "/" + client + ".key";
+    }
+    auto channel = MakeChannel(Address(), tls);
+    EXPECT_TRUE(channel.ok()) << channel.status();
+    if (!channel.ok()) return grpc::Status(grpc::StatusCode::INTERNAL, "no channel");
+    grpc::ClientContext ctx;
+    Context(&ctx, kToken);
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    v1::ListJobsResponse resp;
+    return v1::Jobs::NewStub(*channel)->ListJobs(&ctx, v1::ListJobsRequest(), &resp);
+  };
+  const grpc::Status trusted = list("robot");
+  EXPECT_TRUE(trusted.ok()) << trusted.error_message();
+  EXPECT_FALSE(list("stranger").ok());  // the handshake fails: UNAVAILABLE
+  EXPECT_FALSE(list("").ok());          // no client certificate
+  // Misconfigurations name the flag.
+  TlsFlags no_server_cert;
+  no_server_cert.client_ca = dir_ + "/robot.pem";
+  const auto bad = MakeServerCredentials(no_server_cert);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("--tls-client-ca"), std::string::npos) << bad.status();
+  TlsFlags half;
+  half.ca = dir_ + "/localhost.pem";
+  half.client_cert = dir_ + "/robot.pem";
+  const auto half_client = LoadClientTls(half);
+  ASSERT_FALSE(half_client.ok());
+  EXPECT_NE(half_client.status().message().find("--tls-client-key"), std::string::npos)
+      << half_client.status();
+  TlsFlags plain_with_cert;
+  plain_with_cert.client_cert = dir_ + "/robot.pem";
+  plain_with_cert.client_key = dir_ + "/robot.key";
+  EXPECT_FALSE(LoadClientTls(plain_with_cert).ok());  // a certificate but no TLS
+}
+
 TEST(RpcSecurityTest, TokenFilesAreCreatedPrivateAndReadBack) {
   const std::string path = ::testing::TempDir() + "/noctua_token_" + std::to_string(::getpid());
   std::filesystem::remove(path);
