@@ -20,7 +20,8 @@ add_library(noctua_geometry
   geometry/ransac.cc
   geometry/stereo_refine.cc
   geometry/path_errors.cc
-  geometry/simulated_matches.cc)
+  geometry/simulated_matches.cc
+  geometry/sun.cc)
 target_link_libraries(noctua_geometry PUBLIC noctua_util Eigen3::Eigen)
 noctua_target_warnings(noctua_geometry)
 noctua_sanitizer_optimize(noctua_geometry)

@@ -4,7 +4,9 @@
 #                              generated protobuf one (noctua/v1/, grpc/health/);
 #   proto/                     no rpc/, server/, worker/, client/;
 #   rpc/                       no proto/, server/, worker/, client/ nor generated protobuf;
-#   server/, worker/, client/  none of each other's.
+#   server/, worker/, client/  none of each other's;
+#   core/localize/             not the renderer (core/data/synth/): localization and
+#                              evaluation run on real data too.
 # Run by tools/test.sh; prints every offending line.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -25,5 +27,6 @@ check rpc    'proto/|server/|worker/|client/|noctua/v1/|grpc/health/' "proto/, s
 check server 'worker/|client/' "worker/ or client/"
 check worker 'server/|client/' "server/ or client/"
 check client 'server/|worker/' "server/ or worker/"
+check core/localize 'core/data/synth/' "the renderer (core/data/synth/)"
 [ "$bad" = 0 ] && echo "check-layers: every include points down"
 exit "$bad"

@@ -8,7 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/data/image_codec.h"
-#include "core/data/synth/environment.h"
+#include "core/geometry/sun.h"
 
 namespace noctua {
 namespace {
@@ -159,7 +159,7 @@ StatusOr<MethodEvaluation> Evaluate(const Localizer& localizer, const UtiasDatas
       continue;
     }
     double elevation = 0, azimuth = 0;
-    synth::SunPosition(options.latitude_deg, options.day_of_year, *hour, &elevation, &azimuth);
+    SunPosition(options.latitude_deg, options.day_of_year, *hour, &elevation, &azimuth);
     darkness[run.run] = DarknessFromSunElevation(elevation);
   }
 

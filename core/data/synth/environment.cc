@@ -8,32 +8,12 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
 
-Eigen::Vector3d SunVector(double latitude_deg, int day_of_year, double hour_of_day) {
-  const double decl = -23.44 * kDeg * std::cos(2 * kPi / 365.0 * (day_of_year + 10));
-  const double H = 15.0 * kDeg * (hour_of_day - 12.0);  // hour angle, afternoon positive
-  const double phi = latitude_deg * kDeg;
-  // East, north, up.
-  return Eigen::Vector3d(
-      -std::cos(decl) * std::sin(H),
-      std::sin(decl) * std::cos(phi) - std::cos(decl) * std::cos(H) * std::sin(phi),
-      std::sin(decl) * std::sin(phi) + std::cos(decl) * std::cos(H) * std::cos(phi));
-}
-
 Rgb Lerp(const Rgb& a, const Rgb& b, double t) {
   const float f = static_cast<float>(std::clamp(t, 0.0, 1.0));
   return a * (1 - f) + b * f;
 }
 
 }  // namespace
-
-void SunPosition(double latitude_deg, int day_of_year, double hour_of_day, double* elevation_deg,
-                 double* azimuth_deg) {
-  const Eigen::Vector3d v = SunVector(latitude_deg, day_of_year, hour_of_day);
-  *elevation_deg = std::asin(std::clamp(v.z(), -1.0, 1.0)) / kDeg;
-  double az = std::atan2(v.x(), v.y()) / kDeg;
-  if (az < 0) az += 360;
-  *azimuth_deg = az;
-}
 
 Environment MakeEnvironment(const SynthOptions& options, double hour, double cloudiness,
                             uint64_t run_seed) {
@@ -44,7 +24,7 @@ Environment MakeEnvironment(const SynthOptions& options, double hour, double clo
   env.run_seed = run_seed;
   const int day = options.schedule.day_of_year + static_cast<int>(std::floor(hour / 24.0));
   const double hod = hour - 24.0 * std::floor(hour / 24.0);
-  env.sun_dir = SunVector(options.schedule.latitude_deg, day, hod).normalized();
+  env.sun_dir = SunDirection(options.schedule.latitude_deg, day, hod).normalized();
   SunPosition(options.schedule.latitude_deg, day, hod, &env.sun_elevation_deg,
               &env.sun_azimuth_deg);
   const double e = env.sun_elevation_deg;

@@ -10,6 +10,7 @@
 #include <cstdint>
 
 #include "core/data/synth/synth_options.h"
+#include "core/geometry/sun.h"  // SunPosition, SunDirection
 #include "core/data/synth/texture.h"
 
 namespace noctua::synth {
@@ -35,10 +36,6 @@ struct Environment {
 // The environment at `hour` for a run with `cloudiness` and `run_seed`.
 Environment MakeEnvironment(const SynthOptions& options, double hour, double cloudiness,
                             uint64_t run_seed);
-
-// Solar elevation and azimuth (degrees) at a latitude, day of the year and local solar hour.
-void SunPosition(double latitude_deg, int day_of_year, double hour_of_day, double* elevation_deg,
-                 double* azimuth_deg);
 
 }  // namespace noctua::synth
 
