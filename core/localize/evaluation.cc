@@ -85,7 +85,6 @@ nlohmann::json SummaryJson(const PathErrorSummary& s) {
           {"success_rate", s.success_rate}};
 }
 
-// What Match itself charged to a stage: the result's timings also carry both frames' own.
 nlohmann::json PhasesJson(const EvalPhaseMs& p) {
   return {{"read", p.read},
           {"prepare", p.prepare},
@@ -97,6 +96,7 @@ nlohmann::json PhasesJson(const EvalPhaseMs& p) {
           {"match_ransac", p.match_ransac}};
 }
 
+// What Match itself charged to a stage: the result's timings also carry both frames' own.
 double MatchShare(double total, double source, double target) {
   return std::max(0.0, total - source - target);
 }
