@@ -71,64 +71,6 @@ class CoordinatorRpcTest : public ::testing::Test {
   int port_ = 0;
 };
 
-TEST_F(CoordinatorRpcTest, EveryRpcNeedsTheToken) {
-  Start();
-  auto channel = grpc::CreateChannel(Address(), grpc::InsecureChannelCredentials());
-  auto jobs = v1::Jobs::NewStub(channel);
-  auto workers = v1::Workers::NewStub(channel);
-  for (const std::string& token : {std::string(), std::string("wrong-token-value")}) {
-    SCOPED_TRACE(token.empty() ? "no token" : "wrong token");
-    std::vector<grpc::Status> results;
-    {
-      grpc::ClientContext ctx;
-      Context(&ctx, token);
-      v1::SubmitJobRequest req;
-      *req.mutable_spec() = GoodSpec();
-      v1::SubmitJobResponse resp;
-      results.push_back(jobs->SubmitJob(&ctx, req, &resp));
-    }
-    {
-      grpc::ClientContext ctx;
-      Context(&ctx, token);
-      v1::ListJobsResponse resp;
-      results.push_back(jobs->ListJobs(&ctx, v1::ListJobsRequest(), &resp));
-    }
-    {
-      grpc::ClientContext ctx;
-      Context(&ctx, token);
-      v1::WatchJobRequest req;
-      req.set_job_id("job-000001");
-      auto reader = jobs->WatchJob(&ctx, req);
-      v1::JobEvent e;
-      while (reader->Read(&e)) {
-      }
-      results.push_back(reader->Finish());
-    }
-    {
-      grpc::ClientContext ctx;
-      Context(&ctx, token);
-      v1::JoinResponse resp;
-      results.push_back(workers->Join(&ctx, v1::JoinRequest(), &resp));
-    }
-    {
-      grpc::ClientContext ctx;
-      Context(&ctx, token);
-      v1::StoreGetResponse resp;
-      results.push_back(workers->StoreGet(&ctx, v1::StoreGetRequest(), &resp));
-    }
-    for (const grpc::Status& s : results) {
-      EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAUTHENTICATED) << s.error_message();
-      EXPECT_EQ(s.error_message().find(kToken), std::string::npos);
-      EXPECT_EQ(s.error_message().find("wrong-token-value"), std::string::npos);
-    }
-  }
-  EXPECT_TRUE(coordinator_->store()->List(true).empty());  // nothing got through
-  grpc::ClientContext ctx;
-  Context(&ctx, kToken);
-  v1::ListJobsResponse resp;
-  EXPECT_TRUE(jobs->ListJobs(&ctx, v1::ListJobsRequest(), &resp).ok());
-}
-
 // Each of the coordinator's 19 RPCs, called with `token` and an empty request; its status.
 std::vector<std::pair<std::string, grpc::Status>> CallEveryRpc(const std::string& address,
                                                                const std::string& token) {
@@ -175,6 +117,25 @@ std::vector<std::pair<std::string, grpc::Status>> CallEveryRpc(const std::string
   NOCTUA_UNARY(workers, StoreNumKeys, StoreNumKeysRequest, StoreNumKeysResponse);
 #undef NOCTUA_UNARY
   return out;
+}
+
+TEST_F(CoordinatorRpcTest, EveryRpcNeedsTheToken) {
+  Start();
+  for (const std::string& token : {std::string(), std::string("wrong-token-value")}) {
+    SCOPED_TRACE(token.empty() ? "no token" : "wrong token");
+    for (const auto& [name, s] : CallEveryRpc(Address(), token)) {
+      EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAUTHENTICATED) << name << ": "
+                                                                    << s.error_message();
+      EXPECT_EQ(s.error_message().find(kToken), std::string::npos) << name;
+      EXPECT_EQ(s.error_message().find("wrong-token-value"), std::string::npos) << name;
+    }
+  }
+  EXPECT_TRUE(coordinator_->store()->List(true).empty());  // nothing got through
+  auto jobs = v1::Jobs::NewStub(grpc::CreateChannel(Address(), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext ctx;
+  Context(&ctx, kToken);
+  v1::ListJobsResponse resp;
+  EXPECT_TRUE(jobs->ListJobs(&ctx, v1::ListJobsRequest(), &resp).ok());
 }
 
 bool IsJobsRpc(const std::string& name) {
