@@ -12,7 +12,8 @@
 #      .gpu/xfeat.ntf for the pretrained XFeat row and .gpu/xfeat_lighterglue.ntf beside it for
 #      the XFeat + LighterGlue row when they are carried too;
 #   2. renders the two worlds of tools/results/run.sh --scale gpu on the CPU cores;
-#   3. trains featnet, joint and transnet-surf side by side on the GPU, TRAIN_S seconds each
+#   3. trains featnet, joint and transnet-surf (NOCTUA_RESULTS_FIRST) side by side on the GPU,
+#      TRAIN_S seconds each
 #      (default: what the deadline leaves after the evaluations), while SURF, SIFT and ORB are
 #      evaluated on the CPU cores (and XFeat on the GPU); then evaluates the three on both
 #      worlds, where the deadline leaves room;
@@ -45,6 +46,7 @@ room() {  # room SECONDS WHAT
   log "skipped: $2 (only $1 s left before the deadline)"; return 1
 }
 log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
+rows() { echo $(( $(tr -cd , <<< "$1" | wc -c) + 1 )); }  # rows LIST: how many in a comma list
 # budget REQUESTED RESERVE: the training seconds to ask for: without a request, what the
 # deadline leaves after RESERVE seconds (for the evaluations); a request is capped 40 s short
 # of the deadline, for a training's start-up (about 10 s), its last step and its checkpoint:
@@ -90,14 +92,20 @@ budget() {
       --deadline-s "$(left)" > "$res/logs/classical.out" 2>&1 & classical=$!
   fi
 
-  first=featnet,joint,transnet-surf
-  # NOCTUA_RESULTS_REST narrows step 4 to some of these rows where the lease is short.
+  # NOCTUA_RESULTS_FIRST narrows step 3 (e.g. featnet,joint: a row left out is not trained,
+  # and step 4 skips its evaluation); NOCTUA_RESULTS_REST narrows step 4 to some of its rows
+  # where the lease is short.
+  first="${NOCTUA_RESULTS_FIRST:-featnet,joint,transnet-surf}"
+  case ",$first," in
+    *,featnet,*) ;;
+    *) log "NOCTUA_RESULTS_FIRST=$first lacks featnet, which every later row needs"; exit 1 ;;
+  esac
   rest="${NOCTUA_RESULTS_REST:-transnet,transnet-after-featnet,sumlog,sumlog-e,mlp-e}"
   if [ ! -f "$res/train/featnet/featnet.ckpt" ] || [ ! -f "$res/train/joint/joint.ckpt" ]; then
     # What the deadline leaves after 25 s of start-up and about 90 s of evaluation.
     t="$(budget "$train_s" 90)"
     room "$t" "training $first" && log "training $first for $t s each" &&
-    "${R[@]}" --phases train --only "$first" --jobs 3 --train-seconds "$t" \
+    "${R[@]}" --phases train --only "$first" --jobs "$(rows "$first")" --train-seconds "$t" \
       --deadline-s "$(left)" | grep -v '^== .*: done$' | tail -n 8
     room "$(( $(left) - 60 ))" "evaluating $first" &&
     "${R[@]}" --phases eval --only "$first" --jobs 6 --deadline-s "$(left)" | tail -n 4
@@ -111,7 +119,7 @@ budget() {
       for w in A B; do mv -f "$res/eval/$w-$m.json" "$res/eval-first/" 2>/dev/null; done
     done
     touch "$res/train/.extended"
-    n=$(( $(tr -cd , <<< "$extend" | wc -c) + 1 ))
+    n="$(rows "$extend")"
     t="$(budget "$train_s" 170)"
     room "$t" "continuing $extend" && log "continuing $extend for $t s more each" &&
     "${R[@]}" --phases train --only "$extend" --jobs "$n" --train-seconds "$t" \
