@@ -11,9 +11,9 @@
 #include "core/data/manifest.h"
 #include "core/data/utias_layout.h"
 #include "core/models/device_name.h"
-#include "core/train/checkpoint.h"
+#include "core/inference/checkpoint.h"
 #include "core/train/figure.h"
-#include "core/train/model_bundle.h"
+#include "core/inference/model_bundle.h"
 #include "core/util/files.h"
 
 namespace noctua {

@@ -42,7 +42,7 @@ if(NOCTUA_WITH_TORCH)
 endif()
 
 # Modules added by later pieces register themselves here.
-foreach(_module data models train localize features)
+foreach(_module data models inference train localize features)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${_module}/CMakeLists.txt)
     add_subdirectory(${_module})
   endif()

@@ -6,7 +6,9 @@
 #   rpc/                       no proto/, server/, worker/, client/ nor generated protobuf;
 #   server/, worker/, client/  none of each other's;
 #   core/localize/             not the renderer (core/data/synth/): localization and
-#                              evaluation run on real data too.
+#                              evaluation run on real data too; not the trainer (core/train/):
+#                              the networks and their inference are core/inference's;
+#   core/inference/            not the trainer nor localization (core/train/, core/localize/).
 # Run by tools/test.sh; prints every offending line.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -28,5 +30,7 @@ check server 'worker/|client/' "worker/ or client/"
 check worker 'server/|client/' "server/ or client/"
 check client 'server/|worker/' "server/ or worker/"
 check core/localize 'core/data/synth/' "the renderer (core/data/synth/)"
+check core/localize 'core/train/' "the trainer (core/train/)"
+check core/inference 'core/train/|core/localize/' "the trainer or localization (core/train/, core/localize/)"
 [ "$bad" = 0 ] && echo "check-layers: every include points down"
 exit "$bad"

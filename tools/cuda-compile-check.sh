@@ -29,7 +29,7 @@ objects=(
   worker/CMakeFiles/noctua_worker.dir/process_group.cc.o
   worker/CMakeFiles/noctua_worker.dir/rpc_store.cc.o
   worker/CMakeFiles/noctua_worker.dir/grad_reducer.cc.o
-  core/train/CMakeFiles/noctua_checkpoint.dir/module_state.cc.o
+  core/inference/CMakeFiles/noctua_checkpoint.dir/module_state.cc.o
   core/models/CMakeFiles/noctua_models.dir/autocast.cc.o
   core/models/CMakeFiles/noctua_models.dir/device_sync.cc.o
   core/models/CMakeFiles/noctua_models.dir/featnet.cc.o
@@ -40,7 +40,7 @@ objects=(
   core/localize/CMakeFiles/noctua_localize.dir/xfeat_localizer.cc.o
   core/localize/CMakeFiles/noctua_localize.dir/learned_localizer.cc.o
   core/train/CMakeFiles/noctua_train.dir/training_step.cc.o
-  core/train/CMakeFiles/noctua_train.dir/pair_inference.cc.o
+  core/inference/CMakeFiles/noctua_inference.dir/pair_inference.cc.o
   bench/gpu/CMakeFiles/gpu_check.dir/gpu_check.cc.o
   bench/geometry/CMakeFiles/stereo_bench.dir/stereo_bench.cc.o
 )

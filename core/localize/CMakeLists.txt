@@ -17,6 +17,6 @@ if(NOCTUA_WITH_TORCH)
     evaluation.cc)
   target_link_libraries(noctua_localize
     PUBLIC noctua_localize_base noctua_data noctua_geometry noctua_config noctua_features
-    PRIVATE noctua_train noctua_models fmt::fmt nlohmann_json::nlohmann_json)
+    PRIVATE noctua_inference noctua_models fmt::fmt nlohmann_json::nlohmann_json)
   noctua_target_warnings(noctua_localize)
 endif()

@@ -16,8 +16,8 @@
 #include "core/models/device_sync.h"
 #include "core/models/method_registry.h"
 #include "core/models/tensor_checks.h"
-#include "core/train/model_bundle.h"
-#include "core/train/pair_inference.h"
+#include "core/inference/model_bundle.h"
+#include "core/inference/pair_inference.h"
 #include "core/util/cancellation.h"
 #include "core/util/files.h"
 

@@ -1,6 +1,6 @@
 // The Localizer of the learned rows (featnet, transnet, transnet-after-featnet, joint,
 // transnet-surf, sumlog, sumlog-e, mlp-e): SGBM disparity of each frame, then the method's
-// networks from a checkpoint, dense soft matching and RANSAC (core/train/pair_inference.h).
+// networks from a checkpoint, dense soft matching and RANSAC (core/inference/pair_inference.h).
 //
 // Prepare keeps the frame's image tensor and disparity; the networks run in Match, because
 // the colourspace rows transform both images of a pair together and TransNet's target

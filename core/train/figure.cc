@@ -9,8 +9,8 @@
 #include <opencv2/imgproc.hpp>
 #include <torch/utils.h>
 
-#include "core/train/pair_inference.h"
-#include "core/train/tensor_mat.h"
+#include "core/inference/pair_inference.h"
+#include "core/inference/tensor_mat.h"
 #include "core/train/training_step.h"
 
 namespace noctua {

@@ -13,7 +13,7 @@
 #include "core/config/config.h"
 #include "core/data/image.h"
 #include "core/data/loader.h"
-#include "core/train/model_bundle.h"
+#include "core/inference/model_bundle.h"
 #include "core/util/status.h"
 
 namespace noctua {

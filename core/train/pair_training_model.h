@@ -23,7 +23,7 @@
 
 #include "core/config/config.h"
 #include "core/models/method_registry.h"
-#include "core/train/model_bundle.h"
+#include "core/inference/model_bundle.h"
 #include "core/train/training_loop.h"
 #include "core/train/train_step.h"
 #include "core/util/status.h"

@@ -18,7 +18,7 @@
 //   - OptimizerStep() applies the (already reduced) gradients: the same on every rank, so
 //     parameters stay identical. ZeroGrad() clears them before a step.
 //   - Save/Load write and read everything needed to continue bit-identically (parameters,
-//     buffers, optimiser state, schedule position), atomically (core/train/checkpoint.h).
+//     buffers, optimiser state, schedule position), atomically (core/inference/checkpoint.h).
 // Errors are Status values; no exception escapes.
 // Thread-safety: one thread drives a model; the worker may read gradients from autograd
 // hooks on the thread that runs backward.

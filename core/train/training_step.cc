@@ -9,7 +9,7 @@
 #include "core/features/dense_surf_torch.h"
 #include "core/models/autocast.h"
 #include "core/models/pair_pipeline.h"
-#include "core/train/module_state.h"
+#include "core/inference/module_state.h"
 
 namespace noctua {
 namespace {

@@ -16,7 +16,7 @@
 
 #include "core/config/config.h"
 #include "core/data/loader.h"
-#include "core/train/model_bundle.h"
+#include "core/inference/model_bundle.h"
 
 namespace noctua {
 

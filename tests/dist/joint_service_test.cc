@@ -14,7 +14,7 @@
 #include <gtest/gtest.h>
 #include <torch/utils.h>
 
-#include "core/train/checkpoint.h"
+#include "core/inference/checkpoint.h"
 #include "core/train/local_trainer.h"
 #include "core/train/pair_training_model.h"
 #include "core/util/json_fields.h"

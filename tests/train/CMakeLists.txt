@@ -1,6 +1,4 @@
 if(NOCTUA_WITH_TORCH)
-  noctua_add_test(train_state_test SOURCES checkpoint_test.cc module_state_test.cc
-    LIBS noctua_checkpoint)
   noctua_add_test(training_test
     SOURCES training_test.cc pair_training_model_test.cc batch_prefetcher_test.cc
             ${PROJECT_SOURCE_DIR}/tests/support/tiny_dataset.cc

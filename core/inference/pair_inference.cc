@@ -1,4 +1,4 @@
-#include "core/train/pair_inference.h"
+#include "core/inference/pair_inference.h"
 
 #include <ATen/ATen.h>
 #include <fmt/format.h>
@@ -15,7 +15,7 @@
 #include "core/models/method_registry.h"
 #include "core/models/pair_pipeline.h"
 #include "core/models/tensor_checks.h"
-#include "core/train/tensor_mat.h"
+#include "core/inference/tensor_mat.h"
 #include "core/util/cancellation.h"
 
 namespace noctua {

@@ -1,4 +1,4 @@
-#include "core/train/module_state.h"
+#include "core/inference/module_state.h"
 
 #include <ATen/ATen.h>
 #include <gtest/gtest.h>

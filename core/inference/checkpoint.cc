@@ -1,4 +1,4 @@
-#include "core/train/checkpoint.h"
+#include "core/inference/checkpoint.h"
 
 #include <cstring>
 

@@ -7,8 +7,8 @@
 // ForwardPair runs the part every method shares: the image transform (TransNet on the target
 // only; a colourspace transform on both images), then FeatNet on both.
 // Thread-safety: not synchronised; one thread trains or runs a bundle at a time.
-#ifndef NOCTUA_CORE_TRAIN_MODEL_BUNDLE_H_
-#define NOCTUA_CORE_TRAIN_MODEL_BUNDLE_H_
+#ifndef NOCTUA_CORE_INFERENCE_MODEL_BUNDLE_H_
+#define NOCTUA_CORE_INFERENCE_MODEL_BUNDLE_H_
 
 #include <string>
 #include <vector>
@@ -21,7 +21,7 @@
 #include "core/models/perceptual_loss.h"
 #include "core/models/transnet.h"
 #include "core/models/vgg16.h"
-#include "core/train/checkpoint.h"
+#include "core/inference/checkpoint.h"
 #include "core/util/status.h"
 
 namespace noctua {
@@ -85,4 +85,4 @@ StatusOr<PairForward> ForwardPair(ModelBundle& bundle, const at::Tensor& source,
 
 }  // namespace noctua
 
-#endif  // NOCTUA_CORE_TRAIN_MODEL_BUNDLE_H_
+#endif  // NOCTUA_CORE_INFERENCE_MODEL_BUNDLE_H_

@@ -2,15 +2,15 @@
 // Loading is strict: a missing or unexpected tensor, or a shape or dtype mismatch, is an
 // INVALID_ARGUMENT naming the tensor, and on any error the module is left unchanged.
 // Thread-safety: not synchronised; call while no other thread uses the module/optimiser.
-#ifndef NOCTUA_CORE_TRAIN_MODULE_STATE_H_
-#define NOCTUA_CORE_TRAIN_MODULE_STATE_H_
+#ifndef NOCTUA_CORE_INFERENCE_MODULE_STATE_H_
+#define NOCTUA_CORE_INFERENCE_MODULE_STATE_H_
 
 #include <string>
 
 #include <torch/nn/module.h>
 #include <torch/optim/adam.h>
 
-#include "core/train/checkpoint.h"
+#include "core/inference/checkpoint.h"
 #include "core/util/status.h"
 
 namespace noctua {
@@ -39,4 +39,4 @@ Status LoadAdamState(const std::string& prefix, const Checkpoint& checkpoint,
 
 }  // namespace noctua
 
-#endif  // NOCTUA_CORE_TRAIN_MODULE_STATE_H_
+#endif  // NOCTUA_CORE_INFERENCE_MODULE_STATE_H_

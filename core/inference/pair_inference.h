@@ -2,8 +2,8 @@
 // and RANSAC, for every learned method (FeatNet features, or SURF behind TransNet for
 // transnet-surf). Used by validation during training and by the learned Localizer.
 // Thread-safety: not synchronised (the bundle's modules are run in eval mode).
-#ifndef NOCTUA_CORE_TRAIN_PAIR_INFERENCE_H_
-#define NOCTUA_CORE_TRAIN_PAIR_INFERENCE_H_
+#ifndef NOCTUA_CORE_INFERENCE_PAIR_INFERENCE_H_
+#define NOCTUA_CORE_INFERENCE_PAIR_INFERENCE_H_
 
 #include <vector>
 
@@ -14,7 +14,7 @@
 #include "core/geometry/frames.h"
 #include "core/geometry/ransac.h"
 #include "core/geometry/stereo_camera.h"
-#include "core/train/model_bundle.h"
+#include "core/inference/model_bundle.h"
 
 namespace noctua {
 
@@ -78,4 +78,4 @@ std::vector<double> TrueMatchErrors(const PairInference& pair, const at::Tensor&
 
 }  // namespace noctua
 
-#endif  // NOCTUA_CORE_TRAIN_PAIR_INFERENCE_H_
+#endif  // NOCTUA_CORE_INFERENCE_PAIR_INFERENCE_H_

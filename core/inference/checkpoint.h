@@ -9,8 +9,8 @@
 // many bytes are missing), every checksum, and the end marker. Tensors are stored as raw
 // bytes, not torch pickles, so files move between libtorch versions (1.13 CPU, 2.11 CUDA).
 // Thread-safety: functions are reentrant; a Checkpoint value is not synchronised.
-#ifndef NOCTUA_CORE_TRAIN_CHECKPOINT_H_
-#define NOCTUA_CORE_TRAIN_CHECKPOINT_H_
+#ifndef NOCTUA_CORE_INFERENCE_CHECKPOINT_H_
+#define NOCTUA_CORE_INFERENCE_CHECKPOINT_H_
 
 #include <cstdint>
 #include <map>
@@ -56,4 +56,4 @@ StatusOr<Checkpoint> ParseCheckpoint(const std::string& bytes, const std::string
 
 }  // namespace noctua
 
-#endif  // NOCTUA_CORE_TRAIN_CHECKPOINT_H_
+#endif  // NOCTUA_CORE_INFERENCE_CHECKPOINT_H_

@@ -1,4 +1,4 @@
-#include "core/train/tensor_mat.h"
+#include "core/inference/tensor_mat.h"
 
 #include <cstring>
 

@@ -1,4 +1,4 @@
-#include "core/train/model_bundle.h"
+#include "core/inference/model_bundle.h"
 
 #include <ATen/ATen.h>
 #include <fmt/format.h>
@@ -6,7 +6,7 @@
 #include <spdlog/spdlog.h>
 
 #include "core/config/config.h"
-#include "core/train/module_state.h"
+#include "core/inference/module_state.h"
 
 namespace noctua {
 

@@ -1,7 +1,7 @@
 // Tensor <-> OpenCV image conversions shared by inference and drawing. CPU copies; the input
 // may live on any device. Thread-safe (pure functions).
-#ifndef NOCTUA_CORE_TRAIN_TENSOR_MAT_H_
-#define NOCTUA_CORE_TRAIN_TENSOR_MAT_H_
+#ifndef NOCTUA_CORE_INFERENCE_TENSOR_MAT_H_
+#define NOCTUA_CORE_INFERENCE_TENSOR_MAT_H_
 
 #include <ATen/core/Tensor.h>
 #include <opencv2/core.hpp>
@@ -15,4 +15,4 @@ cv::Mat TensorToMatF(const at::Tensor& hw);
 
 }  // namespace noctua
 
-#endif  // NOCTUA_CORE_TRAIN_TENSOR_MAT_H_
+#endif  // NOCTUA_CORE_INFERENCE_TENSOR_MAT_H_
