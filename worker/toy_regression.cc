@@ -12,8 +12,8 @@
 #include <torch/optim/adam.h>
 #include <torch/utils.h>
 
-#include "core/train/checkpoint.h"
-#include "core/train/module_state.h"
+#include "core/inference/checkpoint.h"
+#include "core/inference/module_state.h"
 
 namespace noctua {
 namespace {
