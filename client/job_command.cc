@@ -267,7 +267,7 @@ void AddConnectionFlags(CLI::App* cmd, ConnectionFlags* f) {
   cmd->add_option("--coordinator", f->coordinator, "Coordinator address (host:port)")
       ->capture_default_str();
   cmd->add_option("--token-file", f->token_file,
-                  "File holding the coordinator's shared token (default: $NOCTUA_TOKEN)");
+                  "File holding the coordinator's jobs token (default: $NOCTUA_TOKEN)");
   AddClientTlsFlags(cmd, &f->tls, "coordinator");
   cmd->add_option("--timeout", f->timeout_s, "Seconds to wait for each answer")
       ->capture_default_str()

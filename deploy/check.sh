@@ -7,7 +7,9 @@
 #      when a kubectl with kustomize is installed, both kustomizations also render;
 #   3. both Dockerfiles use only what dockerfile_chroot.py runs, their COPY sources exist;
 #   4. shellcheck passes on every shell script in deploy/, tools/ and the sbatch script;
-#   5. the Slurm script trains a toy job on loopback with a stand-in srun (slurm/test).
+#   5. the Slurm script trains a toy job on loopback with a stand-in srun (slurm/test);
+#   6. the manifests' mutual TLS on loopback: make-certs.sh's certificates, the coordinator
+#      with coordinator.yaml's args, the probes' plaintext health port (k8s/test).
 # A missing tool is a failure, not a skip (tools/install-deps.sh installs them).
 #   deploy/check.sh [--bin DIR]            # DIR: the four binaries (default build/bin)
 #   deploy/check.sh --chroot [--runtime-only]  # also docker/chroot-build-check.sh (heavy)
@@ -42,7 +44,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   exit 1
 fi
 
-step "1/5 YAML: parse + yamllint"
+step "1/6 YAML: parse + yamllint"
 mapfile -t yamls < <(find deploy -name '*.yaml' -o -name '*.yml' -o -name .yamllint | sort)
 /usr/bin/python3 - "${yamls[@]}" <<'PY'
 import sys, yaml
@@ -53,7 +55,7 @@ print(f"{len(sys.argv) - 1} YAML files parse")
 PY
 yamllint --strict -c deploy/.yamllint "${yamls[@]}"
 
-step "2/5 Kubernetes manifests: structural check"
+step "2/6 Kubernetes manifests: structural check"
 /usr/bin/python3 deploy/check_manifests.py deploy/k8s/base deploy/k8s/training
 /usr/bin/python3 deploy/check_manifests.py --self-test deploy/k8s/base deploy/k8s/training | tail -n 1
 if kubectl kustomize --help > /dev/null 2>&1; then
@@ -62,6 +64,7 @@ if kubectl kustomize --help > /dev/null 2>&1; then
   trap 'rm -rf "$tmp"' EXIT
   cp -r deploy/k8s "$tmp/"
   for t in token worker-token localize-token; do echo "check-$t" > "$tmp/k8s/base/secrets/$t"; done
+  "$tmp/k8s/make-certs.sh" "$tmp/k8s/base/secrets/tls" > /dev/null
   for k in base training; do
     kubectl kustomize "$tmp/k8s/$k" > "$tmp/$k.yaml"
   done
@@ -74,7 +77,7 @@ for f in sys.argv[1:]:
             kinds.setdefault(d["kind"], []).append(d["metadata"]["name"])
             assert d["kind"] == "Namespace" or d["metadata"].get("namespace") == "noctua", d["metadata"]
 want = {"Namespace": 1, "PersistentVolumeClaim": 2, "Deployment": 2, "Service": 2,
-        "ConfigMap": 2, "Secret": 1, "Job": 1}
+        "ConfigMap": 2, "Secret": 2, "Job": 1}
 got = {k: len(v) for k, v in kinds.items()}
 assert got == want, (got, want)
 print("kubectl kustomize: both kustomizations render:", ", ".join(f"{v} {k}" for k, v in sorted(got.items())))
@@ -83,19 +86,22 @@ else
   echo "(no kubectl with kustomize here: rendering not checked; the structural check covers the files)"
 fi
 
-step "3/5 Dockerfiles"
+step "3/6 Dockerfiles"
 /usr/bin/python3 deploy/docker/dockerfile_chroot.py --check . deploy/docker/cpu.Dockerfile \
   deploy/docker/gpu.Dockerfile
 
-step "4/5 shellcheck"
+step "4/6 shellcheck"
 # tools/*.sh: the top level only (subfolders hold work in progress of others).
 mapfile -t scripts < <({ find deploy -name '*.sh'; find tools -maxdepth 1 -name '*.sh'
                          echo deploy/slurm/noctua-train.sbatch; } | sort)
 shellcheck "${scripts[@]}"
 echo "${#scripts[@]} shell scripts pass shellcheck"
 
-step "5/5 Slurm script on loopback (stand-in srun, toy-regression, 2 workers)"
+step "5/6 Slurm script on loopback (stand-in srun, toy-regression, 2 workers)"
 deploy/slurm/test/run-local.sh "$bin"
+
+step "6/6 mutual TLS of the manifests on loopback"
+deploy/k8s/test/tls-loopback.sh "$bin"
 
 if [ "$chroot" = 1 ]; then
   step "extra: the CPU image's stages in a debootstrap chroot"

@@ -23,6 +23,12 @@ void AddServerFlags(CLI::App* app, ServerFlags* f) {
                   "Seconds in-flight calls may take after SIGTERM")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  app->add_option("--health-listen", f->health_listen,
+                  "Also serve grpc.health.v1, and nothing else, in plaintext on this address "
+                  "(host:port): for probes that cannot present a client certificate");
+  app->add_option("--health-port-file", f->health_port_file,
+                  "Write the bound health port to this file once listening")
+      ->needs("--health-listen");
 }
 
 void ServerShell::BlockShutdownSignals() {
@@ -47,6 +53,7 @@ Status ServerShell::Start(const std::vector<grpc::Service*>& services,
     return UnavailableError(fmt::format("--listen {}: could not bind", flags_.listen));
   }
   spdlog::info("listening on {} (port {})", flags_.listen, port_);
+  if (!flags_.health_listen.empty()) NOCTUA_RETURN_IF_ERROR(StartHealthServer());
   if (!flags_.port_file.empty()) {
     NOCTUA_RETURN_IF_ERROR(WriteFileAtomic(flags_.port_file, std::to_string(port_) + "\n")
                                .WithContext("--port-file"));
@@ -54,11 +61,35 @@ Status ServerShell::Start(const std::vector<grpc::Service*>& services,
   return Status::Ok();
 }
 
+// No service is registered: the builder adds the default health service (enabled in Start)
+// and the reflection plugin, which lists just those two. Plaintext on purpose; it tells a
+// caller only whether the process serves.
+Status ServerShell::StartHealthServer() {
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(flags_.health_listen, grpc::InsecureServerCredentials(),
+                           &health_port_);
+  builder.SetMaxReceiveMessageSize(64 * 1024);  // a HealthCheckRequest is a service name
+  health_server_ = builder.BuildAndStart();
+  if (!health_server_ || health_port_ == 0) {
+    health_server_.reset();
+    return UnavailableError(fmt::format("--health-listen {}: could not bind", flags_.health_listen));
+  }
+  spdlog::info("health checks in plaintext on {} (port {})", flags_.health_listen, health_port_);
+  if (!flags_.health_port_file.empty()) {
+    NOCTUA_RETURN_IF_ERROR(
+        WriteFileAtomic(flags_.health_port_file, std::to_string(health_port_) + "\n")
+            .WithContext("--health-port-file"));
+  }
+  return Status::Ok();
+}
+
 void ServerShell::SetServing(bool serving, const std::vector<std::string>& service_names) {
-  grpc::HealthCheckServiceInterface* health = server_->GetHealthCheckService();
-  if (!health) return;
-  health->SetServingStatus(serving);
-  for (const std::string& name : service_names) health->SetServingStatus(name, serving);
+  for (grpc::Server* server : {server_.get(), health_server_.get()}) {
+    grpc::HealthCheckServiceInterface* health = server ? server->GetHealthCheckService() : nullptr;
+    if (!health) continue;
+    health->SetServingStatus(serving);
+    for (const std::string& name : service_names) health->SetServingStatus(name, serving);
+  }
 }
 
 void ServerShell::WaitForShutdownSignal(const std::function<void()>& before_shutdown) {
@@ -81,6 +112,12 @@ void ServerShell::Shutdown() {
                     std::chrono::milliseconds(static_cast<int64_t>(flags_.shutdown_grace_s * 1e3)));
   server_->Wait();
   server_.reset();
+  // Last, so that probes see NOT_SERVING while the main port drains.
+  if (health_server_) {
+    health_server_->Shutdown(std::chrono::system_clock::now());
+    health_server_->Wait();
+    health_server_.reset();
+  }
 }
 
 }  // namespace noctua

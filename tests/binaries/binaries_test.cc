@@ -8,11 +8,14 @@
 #include <array>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <regex>
 #include <sstream>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include <grpcpp/grpcpp.h>
@@ -21,6 +24,7 @@
 #include "core/config/config.h"
 #include "core/util/files.h"
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "noctua/v1/jobs.grpc.pb.h"
 
 namespace noctua {
 namespace {
@@ -85,7 +89,8 @@ TEST(BinariesTest, HelpDocumentsEveryFlag) {
                                        "--seed"});
 
   std::vector<std::string> server = common;
-  for (const char* f : {"--listen", "--port-file", "--max-message-mb", "--shutdown-grace"})
+  for (const char* f : {"--listen", "--port-file", "--max-message-mb", "--shutdown-grace",
+                        "--health-listen", "--health-port-file"})
     server.emplace_back(f);
   r = RunCommand(kBin + "/noctua-coordinator --help");
   EXPECT_EQ(r.exit_code, 0);
@@ -231,6 +236,55 @@ TEST(BinariesTest, CoordinatorServesHealthAndStopsOnSigterm) {
   ASSERT_GT(port, 0);
   EXPECT_EQ(Health(port), grpc::health::v1::HealthCheckResponse::SERVING);
   EXPECT_EQ(server.Terminate(15), 0);
+}
+
+// Mutual TLS on the main port and --health-listen: the health port answers grpc.health.v1 in
+// plaintext (what a kubelet's gRPC probe can speak) and nothing else; the main port still
+// refuses a plaintext caller.
+TEST(BinariesTest, HealthPortAnswersInPlaintextWhileTheMainPortNeedsACertificate) {
+  const std::string dir = TempPath("health_tls");
+  std::filesystem::create_directories(dir);
+  for (const auto& [name, san] : std::vector<std::pair<std::string, std::string>>{
+           {"localhost", " -addext subjectAltName=DNS:localhost,IP:127.0.0.1"}, {"robot", ""}}) {
+    const std::string cmd = "openssl req -x509 -newkey rsa:2048 -nodes -keyout " + dir + "/" +
+                            name + ".key -out " + dir + "/" + name + ".pem -days 1 -subj /CN=" +
+                            name + san + " >/dev/null 2>&1";
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << "openssl";
+  }
+  const std::string health_file = dir + "/health_port";
+  ServerProcess server({kBin + "/noctua-coordinator", "--log-level", "warn", "--state-dir",
+                        dir + "/state", "--tls-cert", dir + "/localhost.pem", "--tls-key",
+                        dir + "/localhost.key", "--tls-client-ca", dir + "/robot.pem",
+                        "--health-listen", "127.0.0.1:0", "--health-port-file", health_file});
+  const int port = server.WaitForPort();
+  ASSERT_GT(port, 0);
+  int health_port = 0;
+  for (int i = 0; i < 100 && health_port == 0; ++i) {
+    std::ifstream in(health_file);
+    if (!(in >> health_port)) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_GT(health_port, 0);
+  ASSERT_NE(health_port, port);
+  EXPECT_EQ(Health(health_port), grpc::health::v1::HealthCheckResponse::SERVING);
+
+  auto plain = [](int p) {
+    return grpc::CreateChannel("127.0.0.1:" + std::to_string(p), grpc::InsecureChannelCredentials());
+  };
+  {  // The jobs service is not on the health port.
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    v1::ListJobsResponse resp;
+    EXPECT_EQ(v1::Jobs::NewStub(plain(health_port))->ListJobs(&ctx, {}, &resp).error_code(),
+              grpc::StatusCode::UNIMPLEMENTED);
+  }
+  {  // The main port does not speak plaintext, not even health.
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(3));
+    grpc::health::v1::HealthCheckResponse resp;
+    EXPECT_FALSE(grpc::health::v1::Health::NewStub(plain(port))->Check(&ctx, {}, &resp).ok());
+  }
+  EXPECT_EQ(server.Terminate(15), 0);
+  std::filesystem::remove_all(dir);
 }
 
 TEST(BinariesTest, LocalizerIsNotServingWithoutAModel) {

@@ -1,7 +1,9 @@
 # noctua-coordinator: one replica (its journal has one writer), Recreate so an old pod has
 # released the state volume before the new one starts. Workers and `noctua job` reach it at
-# noctua-coordinator:50051; every RPC carries its role's token from the noctua-token Secret
-# (`noctua job`: key token; workers: key worker-token).
+# noctua-coordinator:50051 over mutual TLS (a client certificate of the cluster's CA, from
+# make-certs.sh), and every RPC carries its role's token from the noctua-token Secret
+# (`noctua job`: key token; workers: key worker-token). The kubelet's probes, which cannot
+# present a certificate, ask the plaintext health-only port 8081.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -42,16 +44,22 @@ spec:
             - --verify-checkpoints=crc32
             - --data-root=/shared/data
             - --checkpoint-root=/shared/checkpoints
+            - --tls-cert=/etc/noctua/tls/coordinator.crt
+            - --tls-key=/etc/noctua/tls/coordinator.key
+            - --tls-client-ca=/etc/noctua/tls/ca.crt
+            - --health-listen=0.0.0.0:8081
           ports:
             - name: grpc
               containerPort: 50051
+            - name: health
+              containerPort: 8081
           readinessProbe:
             grpc:
-              port: 50051
+              port: 8081
             periodSeconds: 5
           livenessProbe:
             grpc:
-              port: 50051
+              port: 8081
             initialDelaySeconds: 10
             periodSeconds: 10
             failureThreshold: 6
@@ -75,6 +83,9 @@ spec:
             - name: token
               mountPath: /etc/noctua/token
               readOnly: true
+            - name: tls
+              mountPath: /etc/noctua/tls
+              readOnly: true
       volumes:
         - name: state
           persistentVolumeClaim:
@@ -90,6 +101,14 @@ spec:
             items:
               - {key: token, path: token}
               - {key: worker-token, path: worker-token}
+        - name: tls
+          secret:
+            secretName: noctua-tls
+            defaultMode: 0440
+            items:
+              - {key: ca.crt, path: ca.crt}
+              - {key: coordinator.crt, path: coordinator.crt}
+              - {key: coordinator.key, path: coordinator.key}
 ---
 apiVersion: v1
 kind: Service

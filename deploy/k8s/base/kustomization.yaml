@@ -1,6 +1,6 @@
 # The long-running part of a Noctua cluster: the coordinator (state + shared storage), the
-# localizer service, their configuration and the shared token. Apply it first:
-#   deploy/k8s/make-token.sh && kubectl apply -k deploy/k8s/base
+# localizer service, their configuration, the role tokens and the TLS material. Apply it first:
+#   deploy/k8s/make-token.sh && deploy/k8s/make-certs.sh && kubectl apply -k deploy/k8s/base
 # Workers are a separate kustomization (../training), applied once a job is submitted.
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
@@ -25,6 +25,17 @@ secretGenerator:
       - token=secrets/token
       - worker-token=secrets/worker-token
       - localize-token=secrets/localize-token
+  # Mutual TLS (../make-certs.sh): the cluster CA and each pod's certificate; the CA key and
+  # the operators' and robots' client certificate stay out of the cluster.
+  - name: noctua-tls
+    files:
+      - ca.crt=secrets/tls/ca.crt
+      - coordinator.crt=secrets/tls/coordinator.crt
+      - coordinator.key=secrets/tls/coordinator.key
+      - localizer.crt=secrets/tls/localizer.crt
+      - localizer.key=secrets/tls/localizer.key
+      - worker.crt=secrets/tls/worker.crt
+      - worker.key=secrets/tls/worker.key
 generatorOptions:
   # Stable names: the training kustomization refers to them from another build.
   disableNameSuffixHash: true

@@ -1,5 +1,7 @@
 # noctua-localizer: the LocalizePair service. Stateless apart from its keyframe cache, so it
-# scales by replicas; NOT_SERVING (not ready) until its model is loaded. It serves the
+# scales by replicas; NOT_SERVING (not ready) until its model is loaded. Robots reach it over
+# mutual TLS (the client certificate of make-certs.sh) with the localize token; the probes ask
+# the plaintext health-only port 8081, which mirrors the main port's health. It serves the
 # checkpoint copied to /shared/models/joint.nck (docs/deploy.md); SIGHUP or ReloadModel
 # swap in a new one without a restart.
 apiVersion: apps/v1
@@ -43,26 +45,32 @@ spec:
             - --token-file=/etc/noctua/token/localize-token
             - --metrics-port=9102
             - --metrics-address=0.0.0.0
+            - --tls-cert=/etc/noctua/tls/localizer.crt
+            - --tls-key=/etc/noctua/tls/localizer.key
+            - --tls-client-ca=/etc/noctua/tls/ca.crt
+            - --health-listen=0.0.0.0:8081
           ports:
             - name: grpc
               containerPort: 50052
+            - name: health
+              containerPort: 8081
             - name: metrics
               containerPort: 9102
           # Loading the model takes a while on a cold node: the startup probe allows 5 min
           # before liveness takes over; readiness follows the service's own health.
           startupProbe:
             grpc:
-              port: 50052
+              port: 8081
             periodSeconds: 5
             failureThreshold: 60
           readinessProbe:
             grpc:
-              port: 50052
+              port: 8081
               service: noctua.v1.Localization
             periodSeconds: 5
           livenessProbe:
             grpc:
-              port: 50052
+              port: 8081
             periodSeconds: 10
             failureThreshold: 3
           resources:
@@ -84,6 +92,9 @@ spec:
             - name: token
               mountPath: /etc/noctua/token
               readOnly: true
+            - name: tls
+              mountPath: /etc/noctua/tls
+              readOnly: true
             - name: config
               mountPath: /etc/noctua/config
               readOnly: true
@@ -100,6 +111,14 @@ spec:
             defaultMode: 0440
             items:
               - {key: localize-token, path: localize-token}
+        - name: tls
+          secret:
+            secretName: noctua-tls
+            defaultMode: 0440
+            items:
+              - {key: ca.crt, path: ca.crt}
+              - {key: localizer.crt, path: localizer.crt}
+              - {key: localizer.key, path: localizer.key}
         - name: config
           configMap:
             name: noctua-config

@@ -41,6 +41,9 @@ spec:
           args:
             - --coordinator=noctua-coordinator:50051
             - --token-file=/etc/noctua/token/worker-token
+            - --tls-ca=/etc/noctua/tls/ca.crt
+            - --tls-client-cert=/etc/noctua/tls/worker.crt
+            - --tls-client-key=/etc/noctua/tls/worker.key
             - --job=$(NOCTUA_JOB)
             - --name=$(POD_NAME)
             - --host=$(POD_IP)
@@ -81,6 +84,9 @@ spec:
             - name: token
               mountPath: /etc/noctua/token
               readOnly: true
+            - name: tls
+              mountPath: /etc/noctua/tls
+              readOnly: true
             - name: dshm
               mountPath: /dev/shm
             - name: scratch
@@ -97,6 +103,14 @@ spec:
             defaultMode: 0440
             items:
               - {key: worker-token, path: worker-token}
+        - name: tls
+          secret:
+            secretName: noctua-tls
+            defaultMode: 0440
+            items:
+              - {key: ca.crt, path: ca.crt}
+              - {key: worker.crt, path: worker.crt}
+              - {key: worker.key, path: worker.key}
         - name: dshm
           emptyDir:
             medium: Memory
