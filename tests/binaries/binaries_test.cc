@@ -216,13 +216,15 @@ class ServerProcess {
   pid_t pid_ = -1;
 };
 
-grpc::health::v1::HealthCheckResponse::ServingStatus Health(int port) {
+grpc::health::v1::HealthCheckResponse::ServingStatus Health(int port,
+                                                            const std::string& service = "") {
   auto channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(port),
                                      grpc::InsecureChannelCredentials());
   auto stub = grpc::health::v1::Health::NewStub(channel);
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
   grpc::health::v1::HealthCheckRequest req;
+  req.set_service(service);
   grpc::health::v1::HealthCheckResponse resp;
   grpc::Status s = stub->Check(&ctx, req, &resp);
   EXPECT_TRUE(s.ok()) << s.error_message();
@@ -287,11 +289,21 @@ TEST(BinariesTest, HealthPortAnswersInPlaintextWhileTheMainPortNeedsACertificate
   std::filesystem::remove_all(dir);
 }
 
+// The health port (--health-listen) mirrors the main port's statuses, the named service's too.
 TEST(BinariesTest, LocalizerIsNotServingWithoutAModel) {
-  ServerProcess server({kBin + "/noctua-localizer", "--log-level", "warn"});
+  const std::string health_file = TempPath("localizer_health_port");
+  ::unlink(health_file.c_str());
+  ServerProcess server({kBin + "/noctua-localizer", "--log-level", "warn", "--health-listen",
+                        "127.0.0.1:0", "--health-port-file", health_file});
   const int port = server.WaitForPort();
   ASSERT_GT(port, 0);
   EXPECT_EQ(Health(port), grpc::health::v1::HealthCheckResponse::NOT_SERVING);
+  int health_port = 0;
+  std::ifstream(health_file) >> health_port;
+  ASSERT_GT(health_port, 0);
+  EXPECT_EQ(Health(health_port), grpc::health::v1::HealthCheckResponse::NOT_SERVING);
+  EXPECT_EQ(Health(health_port, "noctua.v1.Localization"),
+            grpc::health::v1::HealthCheckResponse::NOT_SERVING);
   EXPECT_EQ(server.Terminate(15), 0);
 }
 
