@@ -129,7 +129,7 @@ nlohmann::json Parity(Method method, const NoctuaConfig& config, const at::Devic
 nlohmann::json InferParity(const NoctuaConfig& config, const at::Device& device,
                            const PairBatch& batch) {
   nlohmann::json j;
-  std::vector<std::vector<PairInference>> out;
+  std::vector<std::vector<PoseEstimate>> out;
   for (const at::Device& d : {at::Device(at::kCPU), device}) {
     StatusOr<ModelBundle> bundle = CreateModelBundle(Method::kJoint, config, d, false, 5);
     if (!bundle.ok()) return {{"error", bundle.status().ToString()}};
@@ -141,7 +141,7 @@ nlohmann::json InferParity(const NoctuaConfig& config, const at::Device& device,
     StatusOr<StereoCalibration> calib = BatchCalibration(batch.calibration);
     if (!calib.ok()) return {{"error", calib.status().ToString()}};
     in.calibration = *calib;
-    StatusOr<std::vector<PairInference>> r = InferPairs(*bundle, in, config, config.ransac);
+    StatusOr<std::vector<PoseEstimate>> r = InferPairs(*bundle, in, config, config.ransac);
     if (!r.ok()) return {{"error", r.status().ToString()}};
     out.push_back(*r);
   }

@@ -79,8 +79,8 @@ void BM_Localize(benchmark::State& state, ClassicalMethod method) {
     last = *r;
     benchmark::DoNotOptimize(last);
   }
-  state.counters["matches"] = last.num_matches;
-  state.counters["inliers"] = last.num_inliers;
+  state.counters["matches"] = last.candidates;
+  state.counters["inliers"] = last.inliers;
   state.counters["err_t_cm"] =
       100 * SE3::TranslationDistance(last.T_target_source.se3(), pair.truth);
   state.counters["err_R_deg"] =

@@ -60,7 +60,7 @@ double Median(std::vector<double> v) {
 // Where the soft matches land against the ground truth (TrueMatchErrors).
 struct MatchQuality {
   std::vector<double> errors_px;
-  void Add(const PairInference& r, const at::Tensor& source_disparity, const SE3& T_ts,
+  void Add(const PoseEstimate& r, const at::Tensor& source_disparity, const SE3& T_ts,
            const StereoCamera& camera) {
     const std::vector<double> e = TrueMatchErrors(r, source_disparity, T_ts, camera);
     errors_px.insert(errors_px.end(), e.begin(), e.end());
@@ -106,7 +106,7 @@ StatusOr<SetEvaluation> EvaluateSet(ModelBundle& bundle, PairLoader& loader, siz
     in.source_disparity = b.source_disparity;
     in.target_disparity = b.target_disparity;
     NOCTUA_ASSIGN_OR_RETURN(in.calibration, BatchCalibration(b.calibration));
-    NOCTUA_ASSIGN_OR_RETURN(std::vector<PairInference> r,
+    NOCTUA_ASSIGN_OR_RETURN(std::vector<PoseEstimate> r,
                             InferPairs(bundle, in, config, config.ransac));
     NOCTUA_ASSIGN_OR_RETURN(StereoCamera camera,
                             StereoCamera::Create(in.calibration, config.camera.min_depth,

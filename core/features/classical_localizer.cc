@@ -188,7 +188,7 @@ StatusOr<ClassicalLocalization> LocalizeClassical(const ClassicalStereoFrame& so
 
   NOCTUA_ASSIGN_OR_RETURN(std::vector<FeatureMatch> matches,
                           MatchClassicalFeatures(fs, ft, options));
-  result.num_matches = static_cast<int>(matches.size());
+  result.candidates = static_cast<int>(matches.size());
   const Eigen::Index n = static_cast<Eigen::Index>(matches.size());
   Eigen::Matrix3Xd P(3, n), Q(3, n);
   for (Eigen::Index k = 0; k < n; ++k) {
@@ -200,11 +200,7 @@ StatusOr<ClassicalLocalization> LocalizeClassical(const ClassicalStereoFrame& so
   }
   NOCTUA_ASSIGN_OR_RETURN(RansacResult r, RunRansac(P, Q, Eigen::VectorXd::Ones(n), ransac,
                                                       &camera.calibration()));
-  result.outcome = r.outcome;
-  result.num_inliers = r.num_inliers;
-  result.translation_sigma = r.translation_sigma;
-  result.inlier_mask = r.inlier_mask;
-  if (r.ok()) result.T_target_source = RelativePose(r.T);
+  result.SetFromRansac(std::move(r));
   return result;
 }
 

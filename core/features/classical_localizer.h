@@ -22,6 +22,7 @@
 #include "core/features/feature_matching.h"
 #include "core/features/feature_options.h"
 #include "core/geometry/frames.h"
+#include "core/geometry/pose_estimate.h"
 #include "core/geometry/ransac.h"
 #include "core/geometry/stereo_camera.h"
 #include "core/util/status.h"
@@ -65,19 +66,11 @@ struct ClassicalStereoFrame {
   cv::Mat disparity;
 };
 
-struct ClassicalLocalization {
-  RansacOutcome outcome = RansacOutcome::kTooFewPoints;
-  RelativePose T_target_source;  // identity unless localized
-  int num_inliers = 0;           // RANSAC's best hypothesis (also when too few to localize)
-  double translation_sigma = 0;  // metres (RansacResult); 0 when not computed
-  // Diagnostics: keypoints found, keypoints with a valid depth, ratio-test matches.
+// The pose estimate (candidates: the ratio-test matches, all of them weighted alike) and, as
+// diagnostics, the keypoints found and those with a valid depth.
+struct ClassicalLocalization : PoseEstimate {
   int source_keypoints = 0, target_keypoints = 0;
   int source_with_depth = 0, target_with_depth = 0;
-  int num_matches = 0;
-  // The matches in pixels (one entry per match) and which RANSAC kept: for pictures.
-  std::vector<Eigen::Vector2d> source_points, target_points;
-  std::vector<uint8_t> inlier_mask;
-  bool ok() const { return outcome == RansacOutcome::kSuccess; }
 };
 
 // Localizes the target pair against the source pair. INVALID_ARGUMENT for malformed inputs

@@ -23,13 +23,13 @@ namespace {
 
 // transnet-surf: TransNet output of the target, then the classical SURF pipeline with the
 // disparities given (the right images are not needed when disparity is known).
-StatusOr<std::vector<PairInference>> InferSurf(const PairForward& f, const PairInferenceInputs& in,
+StatusOr<std::vector<PoseEstimate>> InferSurf(const PairForward& f, const PairInferenceInputs& in,
                                                const NoctuaConfig& config,
                                                const RansacOptions& ransac) {
   NOCTUA_ASSIGN_OR_RETURN(StereoCamera camera,
                           StereoCamera::Create(in.calibration, config.camera.min_depth,
                                                config.camera.max_depth));
-  std::vector<PairInference> out;
+  std::vector<PoseEstimate> out;
   for (int64_t i = 0; i < in.source_left.size(0); ++i) {
     ClassicalStereoFrame s, t;
     s.left = TensorToMat8(f.source_input[i]);
@@ -41,16 +41,7 @@ StatusOr<std::vector<PairInference>> InferSurf(const PairForward& f, const PairI
     NOCTUA_ASSIGN_OR_RETURN(ClassicalLocalization r,
                             LocalizeClassical(s, t, camera, ClassicalMethod::kSurf,
                                               config.features.classical, ransac));
-    PairInference p;
-    p.outcome = r.outcome;
-    p.T_target_source = r.T_target_source;
-    p.inliers = r.num_inliers;
-    p.candidates = r.num_matches;
-    p.translation_sigma = r.translation_sigma;
-    p.source_points = std::move(r.source_points);
-    p.target_points = std::move(r.target_points);
-    p.inlier_mask = std::move(r.inlier_mask);
-    out.push_back(std::move(p));
+    out.push_back(std::move(static_cast<PoseEstimate&>(r)));  // the keypoint counts stay behind
   }
   return out;
 }
@@ -98,7 +89,7 @@ StatusOr<FeatNetOutput> InferSourceFeatures(ModelBundle& bundle, const at::Tenso
   });
 }
 
-StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
+StatusOr<std::vector<PoseEstimate>> InferPairs(ModelBundle& bundle,
                                                 const PairInferenceInputs& in,
                                                 const NoctuaConfig& config,
                                                 const RansacOptions& ransac,
@@ -168,15 +159,10 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
   const at::Tensor tk = m.matches.target_points.detach().to(at::kCPU, at::kDouble).contiguous();
   auto a = sk.accessor<double, 3>();
   auto b = tk.accessor<double, 3>();
-  std::vector<PairInference> out;
+  std::vector<PoseEstimate> out;
   for (size_t i = 0; i < rs.size(); ++i) {
-    PairInference p;
-    p.outcome = rs[i].outcome;
-    if (rs[i].ok()) p.T_target_source = RelativePose(rs[i].T);
-    p.inliers = rs[i].num_inliers;
-    p.candidates = rs[i].num_candidates;
-    p.translation_sigma = rs[i].translation_sigma;
-    p.inlier_mask = std::move(rs[i].inlier_mask);
+    PoseEstimate p;
+    p.SetFromRansac(std::move(rs[i]));
     const int64_t idx = static_cast<int64_t>(i);
     for (int64_t j = 0; j < sk.size(1); ++j) {
       p.source_points.emplace_back(a[idx][j][0], a[idx][j][1]);
@@ -187,7 +173,7 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
   return out;
 }
 
-std::vector<double> TrueMatchErrors(const PairInference& r, const at::Tensor& source_disparity,
+std::vector<double> TrueMatchErrors(const PoseEstimate& r, const at::Tensor& source_disparity,
                                     const SE3& T_ts, const StereoCamera& camera) {
   std::vector<double> out;
   const at::Tensor d = source_disparity.to(at::kCPU, at::kFloat).contiguous();

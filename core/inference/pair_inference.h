@@ -12,22 +12,12 @@
 
 #include "core/config/config.h"
 #include "core/geometry/frames.h"
+#include "core/geometry/pose_estimate.h"
 #include "core/geometry/ransac.h"
 #include "core/geometry/stereo_camera.h"
 #include "core/inference/model_bundle.h"
 
 namespace noctua {
-
-struct PairInference {
-  RansacOutcome outcome = RansacOutcome::kTooFewPoints;
-  RelativePose T_target_source;  // identity unless localized
-  int inliers = 0;
-  int candidates = 0;
-  double translation_sigma = 0;  // metres (RansacResult); 0 when not computed
-  std::vector<Eigen::Vector2d> source_points, target_points;  // matched pixels
-  std::vector<uint8_t> inlier_mask;
-  bool localized() const { return outcome == RansacOutcome::kSuccess; }
-};
 
 struct PairInferenceInputs {
   at::Tensor source_left, target_left;            // (B, 3, H, W) RGB [0, 1]
@@ -62,7 +52,7 @@ struct InferTimings {
 
 // Runs under NoGradGuard, in eval mode, on the bundle's device, the networks at
 // config.inference.precision. `timings` may be null.
-StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
+StatusOr<std::vector<PoseEstimate>> InferPairs(ModelBundle& bundle,
                                                 const PairInferenceInputs& inputs,
                                                 const NoctuaConfig& config,
                                                 const RansacOptions& ransac,
@@ -73,7 +63,7 @@ StatusOr<std::vector<PairInference>> InferPairs(ModelBundle& bundle,
 // distance between its matched target pixel and the projection of T_ts p_s. Points whose
 // true position is behind the target camera are skipped. A diagnostic of the matcher that
 // needs no RANSAC: learning_curve and the learning tests follow it.
-std::vector<double> TrueMatchErrors(const PairInference& pair, const at::Tensor& source_disparity,
+std::vector<double> TrueMatchErrors(const PoseEstimate& pair, const at::Tensor& source_disparity,
                                     const SE3& T_ts, const StereoCamera& camera);
 
 }  // namespace noctua

@@ -224,11 +224,11 @@ class LearnedLocalizerImpl final : public Localizer {
       return Status::Ok();
     });
     if (!stacked.ok()) return fail(stacked);
-    std::vector<PairInference> r;
+    std::vector<PoseEstimate> r;
     InferTimings stages;
     {
       std::lock_guard<std::mutex> lock(mu_);
-      StatusOr<std::vector<PairInference>> inferred =
+      StatusOr<std::vector<PoseEstimate>> inferred =
           InferPairs(bundle_, in, config_, ransac, &stages);
       if (!inferred.ok()) return fail(inferred.status());
       r = std::move(*inferred);
@@ -246,15 +246,7 @@ class LearnedLocalizerImpl final : public Localizer {
       result.timings.networks_ms += stages.networks_ms;
       result.timings.matching_ms += stages.matching_ms;
       result.timings.ransac_ms += stages.ransac_ms;
-      PairInference& p = r[k];
-      result.outcome = p.outcome;
-      result.T_target_source = p.T_target_source;
-      result.inliers = p.inliers;
-      result.candidates = p.candidates;
-      result.translation_sigma = p.translation_sigma;
-      result.source_points = std::move(p.source_points);
-      result.target_points = std::move(p.target_points);
-      result.inlier_mask = std::move(p.inlier_mask);
+      static_cast<PoseEstimate&>(result) = std::move(r[k]);
       out.push_back(std::move(result));
     }
     return out;

@@ -23,6 +23,7 @@
 
 #include "core/data/image.h"
 #include "core/geometry/frames.h"
+#include "core/geometry/pose_estimate.h"
 #include "core/geometry/ransac.h"
 #include "core/geometry/stereo_camera.h"
 #include "core/util/status.h"
@@ -69,24 +70,11 @@ class PreparedFrame {
   StageTimings timings_;
 };
 
-struct LocalizationResult {
-  RansacOutcome outcome = RansacOutcome::kTooFewPoints;
-  RelativePose T_target_source;  // identity unless localized
-  int inliers = 0;
-  int candidates = 0;  // matches that entered RANSAC (positive weight)
-  // The pose's translation standard deviation along its worst direction (metres), from the
-  // reprojection refinement's covariance (RansacResult); 0 when not computed.
-  double translation_sigma = 0;
-  double inlier_ratio() const {
-    return candidates > 0 ? static_cast<double>(inliers) / candidates : 0.0;
-  }
+// The pose estimate, and what served it.
+struct LocalizationResult : PoseEstimate {
   StageTimings timings;  // Prepare of both frames + Match
   std::string method;
   std::string model_version;
-  // For pictures and diagnostics: matched pixels (source, target) and RANSAC's verdict.
-  std::vector<Eigen::Vector2d> source_points, target_points;
-  std::vector<uint8_t> inlier_mask;
-  bool localized() const { return outcome == RansacOutcome::kSuccess; }
 };
 
 class Localizer {

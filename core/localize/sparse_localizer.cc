@@ -137,12 +137,7 @@ class SparseLocalizer final : public Localizer {
     NOCTUA_ASSIGN_OR_RETURN(RansacResult r, RunRansac(P, Q, Eigen::VectorXd::Ones(n), ransac,
                                                       &t->calibration));
     result.timings.ransac_ms = MsSince(t0);
-    result.outcome = r.outcome;
-    result.inliers = r.num_inliers;
-    result.candidates = r.num_candidates;
-    result.translation_sigma = r.translation_sigma;
-    result.inlier_mask = std::move(r.inlier_mask);
-    if (r.ok()) result.T_target_source = RelativePose(r.T);
+    result.SetFromRansac(std::move(r));
     return result;
   }
 

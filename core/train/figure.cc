@@ -69,7 +69,7 @@ StatusOr<Image> RenderPairFigure(ModelBundle& bundle, const PairBatch& batch,
   in.source_disparity = batch.source_disparity.narrow(0, i, 1);
   in.target_disparity = batch.target_disparity.narrow(0, i, 1);
   NOCTUA_ASSIGN_OR_RETURN(in.calibration, BatchCalibration(batch.calibration.narrow(0, i, 1)));
-  NOCTUA_ASSIGN_OR_RETURN(std::vector<PairInference> r,
+  NOCTUA_ASSIGN_OR_RETURN(std::vector<PoseEstimate> r,
                           InferPairs(bundle, in, config, config.ransac));
 
   const int w = static_cast<int>(src.size(3)), h = static_cast<int>(src.size(2));
@@ -92,7 +92,7 @@ StatusOr<Image> RenderPairFigure(ModelBundle& bundle, const PairBatch& batch,
   cv::Mat pair_row = canvas(cv::Rect(0, 2 * h, 2 * w, h));
   TensorToMat8(src[0]).copyTo(pair_row(cv::Rect(0, 0, w, h)));
   TensorToMat8(tgt[0]).copyTo(pair_row(cv::Rect(w, 0, w, h)));
-  const PairInference& m = r[0];
+  const PoseEstimate& m = r[0];
   const size_t n = m.source_points.size();
   const size_t stride = std::max<size_t>(1, n / static_cast<size_t>(std::max(1, options.max_lines)));
   int inliers = 0;

@@ -63,7 +63,7 @@ StatusOr<PathErrorSummary> Validate(ModelBundle& bundle, PairLoader& loader,
     in.source_disparity = batch->source_disparity;
     in.target_disparity = batch->target_disparity;
     NOCTUA_ASSIGN_OR_RETURN(in.calibration, BatchCalibration(batch->calibration));
-    NOCTUA_ASSIGN_OR_RETURN(std::vector<PairInference> r,
+    NOCTUA_ASSIGN_OR_RETURN(std::vector<PoseEstimate> r,
                             InferPairs(bundle, in, config, config.ransac));
     for (size_t i = 0; i < r.size(); ++i) {
       if (!r[i].localized()) {

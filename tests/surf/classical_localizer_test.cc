@@ -65,19 +65,19 @@ class RenderedPairTest : public ::testing::Test {
 
   static void ExpectNearTruth(const ClassicalLocalization& r, double metres, double degrees,
                               int min_inliers) {
-    ASSERT_TRUE(r.ok()) << RansacOutcomeName(r.outcome);
+    ASSERT_TRUE(r.localized()) << RansacOutcomeName(r.outcome);
     const SE3& T = r.T_target_source.se3();
     EXPECT_LT(SE3::TranslationDistance(T, *truth_), metres);
     EXPECT_LT(SE3::RotationAngle(T, *truth_), degrees * kDeg);
-    EXPECT_GE(r.num_inliers, min_inliers);
+    EXPECT_GE(r.inliers, min_inliers);
     // Bookkeeping is consistent.
     EXPECT_LE(r.source_with_depth, r.source_keypoints);
-    EXPECT_LE(r.num_matches, r.source_with_depth);  // one match per source keypoint at most
-    ASSERT_EQ(r.source_points.size(), static_cast<size_t>(r.num_matches));
-    ASSERT_EQ(r.inlier_mask.size(), static_cast<size_t>(r.num_matches));
+    EXPECT_LE(r.candidates, r.source_with_depth);  // one match per source keypoint at most
+    ASSERT_EQ(r.source_points.size(), static_cast<size_t>(r.candidates));
+    ASSERT_EQ(r.inlier_mask.size(), static_cast<size_t>(r.candidates));
     int inliers = 0;
     for (uint8_t m : r.inlier_mask) inliers += m;
-    EXPECT_EQ(inliers, r.num_inliers);
+    EXPECT_EQ(inliers, r.inliers);
     // Inlier matches obey the true motion: project the source point's true 3D position.
     const cv::Mat& ds = source_->disparity;
     for (size_t k = 0; k < r.inlier_mask.size(); ++k) {
@@ -151,9 +151,9 @@ TEST_F(RenderedPairTest, IdenticalPairsGiveTheIdentity) {
     ClassicalStereoFrame s{source_->left, source_->right, cv::Mat()};
     StatusOr<ClassicalLocalization> r = LocalizeClassical(s, s, *camera_, m, Options(), Ransac());
     ASSERT_TRUE(r.ok()) << r.status();
-    ASSERT_TRUE(r->ok()) << ClassicalMethodName(m);
+    ASSERT_TRUE(r->localized()) << ClassicalMethodName(m);
     EXPECT_LT(r->T_target_source.se3().translation().norm(), 1e-9) << ClassicalMethodName(m);
-    EXPECT_EQ(r->num_inliers, r->num_matches);
+    EXPECT_EQ(r->inliers, r->candidates);
   }
 }
 
@@ -165,7 +165,7 @@ TEST_F(RenderedPairTest, TexturelessImagesAreNotLocalized) {
        {ClassicalMethod::kSurf, ClassicalMethod::kSift, ClassicalMethod::kOrb}) {
     StatusOr<ClassicalLocalization> r = LocalizeClassical(s, f, *camera_, m, Options(), Ransac());
     ASSERT_TRUE(r.ok()) << r.status();
-    EXPECT_FALSE(r->ok());
+    EXPECT_FALSE(r->localized());
     EXPECT_EQ(r->outcome, RansacOutcome::kTooFewPoints);
     EXPECT_EQ(r->target_keypoints, 0);
     EXPECT_TRUE(r->T_target_source.se3().translation().isZero());

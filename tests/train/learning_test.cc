@@ -77,7 +77,7 @@ Quality Measure(ModelBundle& bundle, const PairBatch& b, const NoctuaConfig& con
   in.source_disparity = b.source_disparity;
   in.target_disparity = b.target_disparity;
   in.calibration = *BatchCalibration(b.calibration);
-  StatusOr<std::vector<PairInference>> r = InferPairs(bundle, in, config, config.ransac);
+  StatusOr<std::vector<PoseEstimate>> r = InferPairs(bundle, in, config, config.ransac);
   EXPECT_TRUE(r.ok()) << r.status();
   Quality q;
   if (!r.ok()) return q;
@@ -155,7 +155,7 @@ TEST(LearningTest, FeatNetTrainingSharpensTheMatchesTheServedLocalizerMakes) {
   in.source_disparity = seen->source_disparity;
   in.target_disparity = seen->target_disparity;
   in.calibration = *BatchCalibration(seen->calibration);
-  StatusOr<std::vector<PairInference>> direct = InferPairs(*bundle, in, config, config.ransac);
+  StatusOr<std::vector<PoseEstimate>> direct = InferPairs(*bundle, in, config, config.ransac);
   ASSERT_TRUE(direct.ok()) << direct.status();
   for (size_t i = 0; i < pairs.size(); ++i) {
     const Sample& s = seen->samples[i];
@@ -164,7 +164,7 @@ TEST(LearningTest, FeatNetTrainingSharpensTheMatchesTheServedLocalizerMakes) {
     ASSERT_TRUE(src.ok() && tgt.ok()) << src.status() << tgt.status();
     StatusOr<LocalizationResult> r = (*served)->Match(**src, **tgt, config.ransac);
     ASSERT_TRUE(r.ok()) << r.status();
-    const PairInference& d = (*direct)[i];
+    const PoseEstimate& d = (*direct)[i];
     EXPECT_EQ(r->outcome, d.outcome) << "pair " << i;
     EXPECT_EQ(r->inliers, d.inliers) << "pair " << i;
     if (r->localized() && d.localized()) {

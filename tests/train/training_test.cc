@@ -504,8 +504,8 @@ TEST(TrainingModesTest, ReusedSourceFeaturesGiveTheSameMatchesAndPose) {
     ASSERT_EQ(plain->size(), 2u);
     ASSERT_EQ(cached->size(), 2u);
     for (size_t i = 0; i < 2; ++i) {
-      const PairInference& a = (*plain)[i];
-      const PairInference& b = (*cached)[i];
+      const PoseEstimate& a = (*plain)[i];
+      const PoseEstimate& b = (*cached)[i];
       EXPECT_EQ(a.outcome, b.outcome) << MethodName(m);
       EXPECT_EQ(a.inliers, b.inliers) << MethodName(m);
       EXPECT_EQ(a.candidates, b.candidates) << MethodName(m);
