@@ -6,7 +6,10 @@
 // directly, so the check covers what the service adds: sharding, data reading by sample id,
 // all-reduce, broadcast and checkpoints.
 #include <cmath>
+#include <csignal>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <memory>
 
 #include <ATen/ATen.h>
@@ -282,6 +285,107 @@ TEST(OneLoopTest, TrainLocalAndOneAndTwoWorkerJobsTakeTheSameSteps) {
   std::printf("one loop: |update| %.3g; two workers - local: %.3g of it, %.3g of the elements "
               "differ by more than 1e-5 (largest %.3g)\n",
               std::sqrt(moved2), relative, share_far, MaxDiff(two, expected));
+  EXPECT_GT(std::sqrt(moved2), 1e-3);
+  EXPECT_LT(relative, 0.1);
+}
+
+// Resume at another world size: a FeatNet job trained by one worker until its first committed
+// checkpoint, that worker stopped (SIGTERM: it leaves after its step), then continued by two
+// workers from that checkpoint, ends where `train --local` of the same seed ends, up to the
+// float order of the two-worker steps (as above). Were the remaining steps re-sharded onto
+// other samples, or the optimiser's state lost, the update would differ by a large part of
+// itself, not by a few percent.
+TEST(OneLoopTest, AJobResumedAtAnotherWorldSizeContinuesTheSameTrajectory) {
+  at::set_num_threads(1);
+  const testing::TinyDataset& data = testing::GetTinyDataset();
+  NoctuaConfig config = JobConfig();
+  config.train.batch_size = 8;
+  config.train.epochs = 3;  // enough steps that the first worker stops well before the end
+  const int64_t samples = testing::TinyDatasetOptions{}.train_pairs;
+  const TrainSchedule schedule{samples, config.train.batch_size, config.train.epochs};
+  ASSERT_GE(schedule.total_steps(), 6);
+
+  const std::string dir = ::testing::TempDir() + "/noctua-resized";
+  std::filesystem::remove_all(dir);
+  LocalTrainOptions lo;
+  lo.data_dir = data.root;
+  lo.manifest = data.manifest;
+  lo.validation_pairs = 0;
+  lo.out_dir = dir + "/local";
+  StatusOr<std::string> local = TrainLocal(Method::kFeatNet, config, lo, {});
+  ASSERT_TRUE(local.ok()) << local.status();
+
+  Cluster cluster("resized");
+  cluster.StartCoordinator();
+  v1::JobSpec spec;
+  spec.set_name("resized");
+  spec.set_model("featnet");
+  spec.set_model_options("{\"manifest\": \"" + data.manifest + "\"}");
+  spec.set_data_path(data.root);
+  spec.set_num_samples(samples);
+  spec.set_config_json(WriteJsonFields(config));
+  spec.set_micro_batch_size(0);
+  spec.set_min_workers(1);
+  spec.set_max_workers(2);
+  spec.set_checkpoint_dir(cluster.dir() + "/ck");
+  spec.set_checkpoint_every_steps(1);
+  spec.set_rendezvous_grace_s(0.5);
+  spec.set_collective_timeout_s(120);
+  StatusOr<std::string> id = cluster.Submit(spec);
+  ASSERT_TRUE(id.ok()) << id.status();
+  cluster.StartWorker("first", {"--job", *id});
+  StatusOr<v1::JobStatus> st = cluster.WaitFor(
+      *id, [](const v1::JobStatus& s) { return !s.last_checkpoint().path().empty(); }, 300);
+  ASSERT_TRUE(st.ok() && !st->last_checkpoint().path().empty());
+  cluster.worker("first")->Signal(SIGTERM);
+  EXPECT_EQ(cluster.worker("first")->Wait(120), 0);
+  st = cluster.Get(*id);
+  ASSERT_TRUE(st.ok()) << st.status();
+  const int64_t stopped_at = st->global_step();
+  ASSERT_LT(stopped_at, schedule.total_steps()) << "the first worker trained the whole job";
+
+  for (const char* w : {"second", "third"}) cluster.StartWorker(w, {"--job", *id});
+  st = cluster.WaitFor(
+      *id,
+      [](const v1::JobStatus& s) {
+        return s.state() == v1::JOB_SUCCEEDED || s.state() == v1::JOB_FAILED ||
+               s.state() == v1::JOB_CANCELLED;
+      },
+      400);
+  ASSERT_TRUE(st.ok() && st->state() == v1::JOB_SUCCEEDED)
+      << (st.ok() ? st->message() : st.status().ToString());
+  EXPECT_GE(st->round(), 2);
+  for (const char* w : {"second", "third"}) EXPECT_EQ(cluster.worker(w)->Wait(60), 0);
+  // Both later workers trained, in a round of two (their sample logs: worker.cc).
+  for (const char* w : {"second", "third"}) {
+    std::ifstream in(cluster.dir() + "/samples-" + w + ".jsonl");
+    const std::string log((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    EXPECT_NE(log.find("\"world\":2,"), std::string::npos) << w << " trained in no round of two";
+  }
+
+  auto params_of = [&](const std::string& path) {
+    std::unique_ptr<DataParallelModel> m = MakeModel(config, Method::kFeatNet);
+    int64_t epoch = 0, step = 0;
+    Status s = m ? m->Load(path, &epoch, &step) : InternalError("no model");
+    EXPECT_TRUE(s.ok()) << s;
+    return m ? Params(*m) : std::vector<at::Tensor>{};
+  };
+  const std::vector<at::Tensor> expected = params_of(*local);
+  const std::vector<at::Tensor> resized = params_of(cluster.final_state_dir() + "/rank-0.nck");
+  std::unique_ptr<DataParallelModel> initial = MakeModel(config, Method::kFeatNet);
+  ASSERT_NE(initial, nullptr);
+  const std::vector<at::Tensor> start = Params(*initial);
+  ASSERT_EQ(resized.size(), expected.size());
+  double moved2 = 0, diff2 = 0;
+  for (size_t i = 0; i < expected.size(); ++i) {
+    moved2 += (expected[i] - start[i]).to(at::kDouble).pow(2).sum().item<double>();
+    diff2 += (resized[i] - expected[i]).to(at::kDouble).pow(2).sum().item<double>();
+  }
+  const double relative = std::sqrt(diff2 / moved2);
+  std::printf("resized job: stopped at step %lld of %lld, |update| %.3g, resized - local: %.3g "
+              "of it\n",
+              static_cast<long long>(stopped_at), static_cast<long long>(schedule.total_steps()),
+              std::sqrt(moved2), relative);
   EXPECT_GT(std::sqrt(moved2), 1e-3);
   EXPECT_LT(relative, 0.1);
 }
