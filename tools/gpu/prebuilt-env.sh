@@ -24,3 +24,25 @@ prebuilt_library_path() {
     { echo "no torch for python3: the CUDA libtorch is missing" >&2; return 1; }
   export LD_LIBRARY_PATH="$pre/lib:/opt/sys/usr/lib/x86_64-linux-gnu:$torch_lib:${LD_LIBRARY_PATH:-}"
 }
+
+# World A's photographs from .gpu/extra.tgz into /opt/sys/photos (tools/results/run.sh looks
+# there where the Debian packages are missing): without them world A renders procedural
+# textures only, which the caller's log says.
+prebuilt_photos() {
+  if [ ! -d /opt/sys/photos ] && [ -f "$root/.gpu/extra.tgz" ]; then
+    mkdir -p /opt/sys && tar -C /opt/sys -xzf "$root/.gpu/extra.tgz" ./photos ||
+      echo "cannot unpack the photographs of .gpu/extra.tgz: world A will be procedural" >&2
+  fi
+}
+
+# The ImageNet VGG16 of .gpu/vgg16_half.npz unpacked into DIR/vgg16_imagenet.ntf (once);
+# prints its path, or nothing (the networks then start from seeded random weights).
+prebuilt_vgg() {  # prebuilt_vgg DIR
+  local vgg="$1/vgg16_imagenet.ntf" py=python3
+  if [ ! -f "$vgg" ] && [ -f "$root/.gpu/vgg16_half.npz" ]; then
+    "$py" -c 'import numpy, torch' 2>/dev/null || py=/usr/bin/python3
+    "$py" "$root/tools/gpu/vgg16_half.py" unpack "$root/.gpu/vgg16_half.npz" "$vgg" >&2 ||
+      echo "cannot unpack .gpu/vgg16_half.npz: seeded random VGG16" >&2
+  fi
+  [ -f "$vgg" ] && echo "$vgg"
+}

@@ -60,23 +60,13 @@ budget() {
 
 {
   prebuilt_unpack || exit 1
-  # World A's photographs (run.sh looks for them under /opt/sys/photos where the Debian
-  # packages are missing): without them it would render procedural textures only.
-  if [ ! -d /opt/sys/photos ] && [ -f "$root/.gpu/extra.tgz" ]; then
-    mkdir -p /opt/sys && tar -C /opt/sys -xzf "$root/.gpu/extra.tgz" ./photos ||
-      log "cannot unpack the photographs of .gpu/extra.tgz: world A will be procedural"
-  fi
+  prebuilt_photos
   if [ "$device" != cpu ]; then
     log "card: $(nvidia-smi --query-gpu=name,memory.total --format=csv,noheader)"
   fi
   prebuilt_library_path || exit 1
-  vgg="$res/vgg16_imagenet.ntf"
-  if [ ! -f "$vgg" ] && [ -f "$root/.gpu/vgg16_half.npz" ]; then
-    py=python3; "$py" -c 'import numpy, torch' 2>/dev/null || py=/usr/bin/python3
-    "$py" "$root/tools/gpu/vgg16_half.py" unpack "$root/.gpu/vgg16_half.npz" "$vgg" ||
-      log "cannot unpack .gpu/vgg16_half.npz: seeded random VGG16"
-  fi
-  if [ -f "$vgg" ]; then export NOCTUA_VGG16_WEIGHTS="$vgg"; log "VGG16: ImageNet ($vgg)"; fi
+  vgg="$(prebuilt_vgg "$res")"
+  if [ -n "$vgg" ]; then export NOCTUA_VGG16_WEIGHTS="$vgg"; log "VGG16: ImageNet ($vgg)"; fi
   # The pretrained XFeat rows (tools/fetch_xfeat.sh; carry .gpu/xfeat.ntf and
   # .gpu/xfeat_lighterglue.ntf): run.sh evaluates each with the classical rows when its weights
   # are there.
