@@ -10,10 +10,10 @@
 #include "core/data/loader.h"
 #include "core/data/manifest.h"
 #include "core/data/utias_layout.h"
-#include "core/models/device_name.h"
 #include "core/inference/checkpoint.h"
-#include "core/train/figure.h"
 #include "core/inference/model_bundle.h"
+#include "core/models/device_name.h"
+#include "core/train/figure.h"
 #include "core/util/files.h"
 
 namespace noctua {

@@ -39,11 +39,11 @@
 #include "core/data/loader.h"
 #include "core/data/manifest.h"
 #include "core/data/utias_layout.h"
-#include "core/models/device_sync.h"
-#include "core/models/method_registry.h"
 #include "core/inference/checkpoint.h"
 #include "core/inference/model_bundle.h"
 #include "core/inference/pair_inference.h"
+#include "core/models/device_sync.h"
+#include "core/models/method_registry.h"
 #include "core/train/training_step.h"
 #include "core/util/files.h"
 

@@ -15,13 +15,13 @@
 
 #include <ATen/core/Tensor.h>
 
+#include "core/inference/checkpoint.h"
 #include "core/models/colourspace.h"
 #include "core/models/featnet.h"
 #include "core/models/method_registry.h"
 #include "core/models/perceptual_loss.h"
 #include "core/models/transnet.h"
 #include "core/models/vgg16.h"
-#include "core/inference/checkpoint.h"
 #include "core/util/status.h"
 
 namespace noctua {

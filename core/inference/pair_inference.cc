@@ -10,12 +10,12 @@
 #include <cmath>
 
 #include "core/features/classical_localizer.h"
+#include "core/inference/tensor_mat.h"
 #include "core/models/autocast.h"
 #include "core/models/device_sync.h"
 #include "core/models/method_registry.h"
 #include "core/models/pair_pipeline.h"
 #include "core/models/tensor_checks.h"
-#include "core/inference/tensor_mat.h"
 #include "core/util/cancellation.h"
 
 namespace noctua {

@@ -22,10 +22,10 @@
 #include <string>
 
 #include "core/config/config.h"
-#include "core/models/method_registry.h"
 #include "core/inference/model_bundle.h"
-#include "core/train/training_loop.h"
+#include "core/models/method_registry.h"
 #include "core/train/train_step.h"
+#include "core/train/training_loop.h"
 #include "core/util/status.h"
 
 namespace noctua {

@@ -7,9 +7,9 @@
 #include <torch/nn/utils/clip_grad.h>
 
 #include "core/features/dense_surf_torch.h"
+#include "core/inference/module_state.h"
 #include "core/models/autocast.h"
 #include "core/models/pair_pipeline.h"
-#include "core/inference/module_state.h"
 
 namespace noctua {
 namespace {
