@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <opencv2/features2d.hpp>
 
@@ -163,6 +164,13 @@ StatusOr<ClassicalLocalization> LocalizeClassical(const ClassicalStereoFrame& so
   NOCTUA_RETURN_IF_ERROR(CheckFrame(source, "source"));
   NOCTUA_RETURN_IF_ERROR(CheckFrame(target, "target"));
 
+  using Clock = std::chrono::steady_clock;
+  auto t = Clock::now();
+  auto lap = [&t](double* ms) {
+    const auto now = Clock::now();
+    *ms += std::chrono::duration<double, std::milli>(now - t).count();
+    t = now;
+  };
   cv::Mat source_disparity = source.disparity;
   cv::Mat target_disparity = target.disparity;
   if (source_disparity.empty()) {
@@ -185,6 +193,7 @@ StatusOr<ClassicalLocalization> LocalizeClassical(const ClassicalStereoFrame& so
   const std::vector<Eigen::Vector3d> pt = KeepWithDepth(target_disparity, camera, &ft);
   result.source_with_depth = static_cast<int>(fs.size());
   result.target_with_depth = static_cast<int>(ft.size());
+  lap(&result.features_ms);
 
   NOCTUA_ASSIGN_OR_RETURN(std::vector<FeatureMatch> matches,
                           MatchClassicalFeatures(fs, ft, options));
@@ -198,9 +207,11 @@ StatusOr<ClassicalLocalization> LocalizeClassical(const ClassicalStereoFrame& so
     result.source_points.push_back(fs.points[static_cast<size_t>(m.query)]);
     result.target_points.push_back(ft.points[static_cast<size_t>(m.train)]);
   }
+  lap(&result.matching_ms);
   NOCTUA_ASSIGN_OR_RETURN(RansacResult r, RunRansac(P, Q, Eigen::VectorXd::Ones(n), ransac,
                                                       &camera.calibration()));
   result.SetFromRansac(std::move(r));
+  lap(&result.ransac_ms);
   return result;
 }
 

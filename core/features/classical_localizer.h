@@ -67,10 +67,14 @@ struct ClassicalStereoFrame {
 };
 
 // The pose estimate (candidates: the ratio-test matches, all of them weighted alike) and, as
-// diagnostics, the keypoints found and those with a valid depth.
+// diagnostics, the keypoints found and those with a valid depth, and where the time went
+// (milliseconds, wall clock).
 struct ClassicalLocalization : PoseEstimate {
   int source_keypoints = 0, target_keypoints = 0;
   int source_with_depth = 0, target_with_depth = 0;
+  double features_ms = 0;  // SGBM disparity where not given, detection and description
+  double matching_ms = 0;  // descriptor matching and back-projection
+  double ransac_ms = 0;
 };
 
 // Localizes the target pair against the source pair. INVALID_ARGUMENT for malformed inputs

@@ -23,9 +23,10 @@ namespace {
 
 // transnet-surf: TransNet output of the target, then the classical SURF pipeline with the
 // disparities given (the right images are not needed when disparity is known).
+// Adds SURF's detection and matching to `tm`'s matching, its RANSAC to ransac.
 StatusOr<std::vector<PoseEstimate>> InferSurf(const PairForward& f, const PairInferenceInputs& in,
                                                const NoctuaConfig& config,
-                                               const RansacOptions& ransac) {
+                                               const RansacOptions& ransac, InferTimings* tm) {
   NOCTUA_ASSIGN_OR_RETURN(StereoCamera camera,
                           StereoCamera::Create(in.calibration, config.camera.min_depth,
                                                config.camera.max_depth));
@@ -41,7 +42,9 @@ StatusOr<std::vector<PoseEstimate>> InferSurf(const PairForward& f, const PairIn
     NOCTUA_ASSIGN_OR_RETURN(ClassicalLocalization r,
                             LocalizeClassical(s, t, camera, ClassicalMethod::kSurf,
                                               config.features.classical, ransac));
-    out.push_back(std::move(static_cast<PoseEstimate&>(r)));  // the keypoint counts stay behind
+    tm->matching_ms += r.features_ms + r.matching_ms;
+    tm->ransac_ms += r.ransac_ms;
+    out.push_back(std::move(static_cast<PoseEstimate&>(r)));  // the diagnostics stay behind
   }
   return out;
 }
@@ -135,11 +138,7 @@ StatusOr<std::vector<PoseEstimate>> InferPairs(ModelBundle& bundle,
   }
   lap(&tm.networks_ms);
   NOCTUA_RETURN_IF_ERROR(CheckCancelled("matching"));
-  if (!featnet) {
-    auto r = InferSurf(f, in, config, ransac);
-    lap(&tm.ransac_ms);
-    return r;
-  }
+  if (!featnet) return InferSurf(f, in, config, ransac, &tm);
 
   NOCTUA_ASSIGN_OR_RETURN(StereoCamera camera,
                           StereoCamera::Create(in.calibration, config.camera.min_depth,

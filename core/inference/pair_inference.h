@@ -45,9 +45,9 @@ StatusOr<FeatNetOutput> InferSourceFeatures(ModelBundle& bundle, const at::Tenso
 // are separated by device synchronisations, only when timings are asked for.
 struct InferTimings {
   double networks_ms = 0;  // the transform and FeatNet on both images
-  double matching_ms = 0;  // dense soft matching and stereo back-projection
-  double ransac_ms = 0;    // RANSAC and the weighted SVD pose (classical matching included
-                           // for transnet-surf)
+  double matching_ms = 0;  // dense soft matching and stereo back-projection (transnet-surf:
+                           // SURF's detection, description and ratio-test matching, on the CPU)
+  double ransac_ms = 0;    // RANSAC and the weighted SVD pose
 };
 
 // Runs under NoGradGuard, in eval mode, on the bundle's device, the networks at

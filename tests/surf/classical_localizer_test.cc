@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <opencv2/core.hpp>
 
@@ -57,9 +58,18 @@ class RenderedPairTest : public ::testing::Test {
                            true_disparity ? source_->disparity : cv::Mat()};
     ClassicalStereoFrame t{target_->left, target_->right,
                            true_disparity ? target_->disparity : cv::Mat()};
+    const auto t0 = std::chrono::steady_clock::now();
     StatusOr<ClassicalLocalization> r =
         LocalizeClassical(s, t, *camera_, method, options, Ransac());
+    const double wall = std::chrono::duration<double, std::milli>(
+        std::chrono::steady_clock::now() - t0).count();
     EXPECT_TRUE(r.ok()) << r.status();
+    if (r.ok()) {  // Its stages' times fit in the call's.
+      EXPECT_GT(r->features_ms, 0.0);
+      EXPECT_GE(r->matching_ms, 0.0);
+      EXPECT_GT(r->ransac_ms, 0.0);
+      EXPECT_LE(r->features_ms + r->matching_ms + r->ransac_ms, wall + 1e-6);
+    }
     return r.ok() ? *r : ClassicalLocalization();
   }
 

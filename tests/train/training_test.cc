@@ -378,6 +378,20 @@ TEST(TrainingModesTest, InferPairsReportsItsStages) {
   ASSERT_TRUE(untimed.ok()) << untimed.status();
   EXPECT_EQ((*timed)[0].inliers, (*untimed)[0].inliers);
   EXPECT_EQ((*timed)[0].T_target_source.se3().Matrix(), (*untimed)[0].T_target_source.se3().Matrix());
+
+  // transnet-surf: SURF's detection and matching (on the CPU) count as matching, not as
+  // RANSAC (2026-12-21 they were charged to RANSAC: 260 ms a pair on the GPU machine).
+  StatusOr<ModelBundle> surf = CreateModelBundle(Method::kTransNetSurf, f.config, at::kCPU, false, 4);
+  ASSERT_TRUE(surf.ok()) << surf.status();
+  InferTimings ts;
+  const auto s0 = std::chrono::steady_clock::now();
+  auto r = InferPairs(*surf, in, f.config, f.config.ransac, &ts);
+  const double surf_wall = std::chrono::duration<double, std::milli>(
+      std::chrono::steady_clock::now() - s0).count();
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_GT(ts.networks_ms, 0.0);
+  EXPECT_GT(ts.matching_ms, ts.ransac_ms);
+  EXPECT_LE(ts.networks_ms + ts.matching_ms + ts.ransac_ms, surf_wall + 1e-6);
 }
 
 // transnet-after-featnet with --pretrained-featnet: the FeatNet stage is not trained again.
