@@ -5,6 +5,7 @@
 
 #include <unistd.h>
 
+#include <cstdio>
 #include <filesystem>
 #include <map>
 #include <set>
@@ -483,6 +484,73 @@ TEST_F(JobStoreTest, RestartFinishesAJobWhoseFinalCommitWasTheLastRecord) {
   ASSERT_TRUE(CommitAt(other, "b", 1, 1, 0, 5).ok());
   Reopen();
   EXPECT_EQ(store_->Get(other)->state(), v1::JOB_PENDING);
+}
+
+// kill -9 of the coordinator between any two records of a job's life: every record is
+// fsynced before it takes effect, so a crash leaves the journal cut after some record. From
+// each cut, the replayed job is never FAILED, never lost once its Submit was journaled, and a
+// worker that joins then can finish it from the checkpoint the cut kept.
+TEST_F(JobStoreTest, AJournalCutAfterAnyRecordReplaysToAJobAWorkerCanFinish) {
+  const std::string job = Submit(Spec(1, 1));  // 10 steps: 5 a epoch, 2 epochs
+  ASSERT_EQ(Join("a").outcome(), v1::JoinResponse::ASSIGNED);
+  ASSERT_TRUE(Beat(job, "a", 1).ok());
+  ASSERT_TRUE(CommitAt(job, "a", 1, 0, 2, 2).ok());
+  ASSERT_TRUE(CommitAt(job, "a", 1, 1, 0, 5).ok());
+  ASSERT_TRUE(CommitAt(job, "a", 1, 1, 2, 7).ok());
+  ASSERT_TRUE(CommitAt(job, "a", 1, 2, 0, 10, /*final=*/true).ok());
+  ASSERT_EQ(store_->Get(job)->state(), v1::JOB_SUCCEEDED);
+  store_.reset();
+  const std::string journal = *ReadFileToString(dir_ + "/state/journal.log");
+  std::vector<size_t> ends = {0};  // where each record ends (the journal's framing)
+  for (size_t pos = 0; pos + 8 <= journal.size();) {
+    uint32_t len = 0;
+    for (int i = 0; i < 4; ++i) {
+      len |= static_cast<uint32_t>(static_cast<unsigned char>(journal[pos + i])) << (8 * i);
+    }
+    pos += 8 + len;
+    ends.push_back(pos);
+  }
+  ASSERT_EQ(ends.back(), journal.size());
+  ASSERT_GE(ends.size(), 7u);  // submit, a round, four commits, success at least
+
+  const std::string full_state = dir_ + "/state";
+  for (size_t cut = 1; cut < ends.size(); ++cut) {
+    SCOPED_TRACE("journal cut after record " + std::to_string(cut) + " of " +
+                 std::to_string(ends.size() - 1));
+    const std::string state = dir_ + "/state-cut-" + std::to_string(cut);
+    ASSERT_TRUE(MakeDirectories(state).ok());
+    ASSERT_TRUE(WriteFileAtomic(state + "/journal.log", journal.substr(0, ends[cut])).ok());
+    store_.reset();
+    JobStoreOptions o;
+    o.state_dir = state;
+    o.clock = [this] { return now_; };
+    auto opened = JobStore::Open(o);
+    ASSERT_TRUE(opened.ok()) << opened.status();
+    store_ = std::move(*opened);
+    auto st = store_->Get(job);
+    ASSERT_TRUE(st.ok()) << st.status();  // the first record is the Submit
+    ASSERT_NE(st->state(), v1::JOB_FAILED) << st->message();
+    std::printf("cut after record %zu: %s at checkpoint step %lld\n", cut,
+                v1::JobState_Name(st->state()).c_str(),
+                static_cast<long long>(st->last_checkpoint().global_step()));
+    if (st->state() == v1::JOB_SUCCEEDED) {
+      EXPECT_EQ(st->last_checkpoint().global_step(), 10);
+      continue;
+    }
+    Advance(10);  // the old round's member is gone: its heartbeat deadline passes
+    keys_.erase("z");
+    v1::JoinResponse z = Join("z", job);
+    for (int i = 0; i < 5 && z.outcome() == v1::JoinResponse::WAIT; ++i) {
+      Advance(2);
+      z = Join(z.worker_id(), job);
+    }
+    ASSERT_EQ(z.outcome(), v1::JoinResponse::ASSIGNED);
+    const int64_t restore = z.restore().path().empty() ? 0 : z.restore().global_step();
+    EXPECT_EQ(restore, st->last_checkpoint().path().empty() ? 0
+                                                            : st->last_checkpoint().global_step());
+    ASSERT_TRUE(CommitAt(job, z.worker_id(), z.round(), 2, 0, 10, /*final=*/true).ok());
+    EXPECT_EQ(store_->Get(job)->state(), v1::JOB_SUCCEEDED);
+  }
 }
 
 // A member that cannot load the round's restore checkpoint intact says so when it joins
