@@ -113,6 +113,15 @@ class LocalizerProcess {
   std::string address() { return "127.0.0.1:" + std::to_string(port()); }
   std::string log() const { return ReadFileToString(log_).ok() ? *ReadFileToString(log_) : ""; }
   void Signal(int sig) { ::kill(pid_, sig); }
+  // Resident memory of the server process in KiB (VmRSS of /proc), 0 if unreadable.
+  int64_t RssKiB() const {
+    std::ifstream in("/proc/" + std::to_string(pid_) + "/status");
+    std::string line;
+    while (std::getline(in, line)) {
+      if (line.rfind("VmRSS:", 0) == 0) return std::stoll(line.substr(6));
+    }
+    return 0;
+  }
   int Terminate(double timeout_s) {
     ::kill(pid_, SIGTERM);
     return WaitExit(timeout_s);
@@ -257,6 +266,62 @@ TEST(LocalizerBinaryTest, ServesAfterLoadingCountsRequestsAndStopsOnSigterm) {
   EXPECT_TRUE(reloaded) << server.log();
   EXPECT_EQ(server.Terminate(30), 0) << server.log();
   EXPECT_NE(server.log().find("received SIGTERM"), std::string::npos);
+}
+
+// A bounded load test on loopback: waves of 48 concurrent LocalizePair calls against two
+// workers and a queue of 8. Every answer is OK (localized) or RESOURCE_EXHAUSTED (the queue
+// full), never another error; the server answers a call after each wave; and its resident
+// memory after the last wave is within a bound of what it was after the first (what the
+// waves leave behind does not accumulate).
+TEST(LocalizerBinaryTest, ConcurrentLoadGetsAnswersOrResourceExhaustedWithBoundedMemory) {
+  LocalizerProcess server({"--method", "sift", "--workers", "2", "--queue-size", "8",
+                           "--log-level", "warn"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  ASSERT_TRUE(WaitServing(server.address())) << server.log();
+  const v1::LocalizePairRequest request = testing::PngRequest(testing::MakeTestPair());
+  auto channel = Plain(server.address());
+  auto wave = [&](int* ok, int* exhausted) {
+    std::vector<grpc::StatusCode> codes(48, grpc::StatusCode::UNKNOWN);
+    std::vector<std::thread> threads;
+    for (size_t i = 0; i < codes.size(); ++i) {
+      threads.emplace_back([&, i] {
+        auto stub = v1::Localization::NewStub(channel);
+        grpc::ClientContext ctx;
+        ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+        v1::LocalizePairResponse response;
+        grpc::Status st = stub->LocalizePair(&ctx, request, &response);
+        codes[i] = st.ok() && response.outcome() != v1::OUTCOME_LOCALIZED
+                       ? grpc::StatusCode::DATA_LOSS  // answered, but not localized: counted apart
+                       : st.error_code();
+      });
+    }
+    for (std::thread& t : threads) t.join();
+    for (grpc::StatusCode c : codes) {
+      if (c == grpc::StatusCode::OK) ++*ok;
+      else if (c == grpc::StatusCode::RESOURCE_EXHAUSTED) ++*exhausted;
+      else ADD_FAILURE() << "a call answered " << static_cast<int>(c);
+    }
+  };
+  int ok = 0, exhausted = 0;
+  int64_t rss_first = 0;
+  for (int w = 0; w < 4; ++w) {
+    wave(&ok, &exhausted);
+    if (w == 0) rss_first = server.RssKiB();
+    grpc::ClientContext ctx;
+    v1::LocalizePairResponse response;
+    ASSERT_TRUE(v1::Localization::NewStub(channel)->LocalizePair(&ctx, request, &response).ok())
+        << "no answer after wave " << w;
+  }
+  const int64_t rss_last = server.RssKiB();
+  std::printf("load: %d OK, %d RESOURCE_EXHAUSTED of %d calls; RSS %lld KiB after the first "
+              "wave, %lld after the last\n",
+              ok, exhausted, 4 * 48, static_cast<long long>(rss_first),
+              static_cast<long long>(rss_last));
+  EXPECT_GE(ok, 4 * 10);  // at least the two workers and the queue of each wave
+  EXPECT_GT(exhausted, 0);  // the queue bound was reached
+  ASSERT_GT(rss_first, 0);
+  EXPECT_LT(rss_last, rss_first + rss_first / 4 + 32 * 1024);
+  EXPECT_EQ(server.Terminate(30), 0) << server.log();
 }
 
 // SIGTERM while the only worker computes a request that would run for minutes (ten million
