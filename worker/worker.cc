@@ -5,6 +5,8 @@
 
 #include <chrono>
 #include <condition_variable>
+#include <csignal>
+#include <cstdlib>
 #include <functional>
 #include <mutex>
 #include <optional>
@@ -438,6 +440,22 @@ Worker::RoundResult Worker::Train(const v1::JoinResponse& a, const v1::WorkerSco
   }
 }
 
+namespace {
+
+// Fault injection for the crash tests (tests/dist/service_test.cc): with
+// NOCTUA_TEST_CRASH=POINT:STEP in its environment a worker kills itself with SIGKILL, as a
+// kill -9 would, the first time it reaches POINT at global step STEP: "saved" (rank 0 wrote the
+// checkpoint, not yet committed) or "committed" (the coordinator acknowledged the commit).
+// Unset, this costs one getenv a checkpoint.
+void CrashIfAsked(const char* point, int64_t global_step) {
+  const char* want = std::getenv("NOCTUA_TEST_CRASH");
+  if (want == nullptr || fmt::format("{}:{}", point, global_step) != want) return;
+  spdlog::warn("NOCTUA_TEST_CRASH={}: killing this worker", want);
+  ::raise(SIGKILL);
+}
+
+}  // namespace
+
 StatusOr<bool> Worker::SaveAndCommit(const v1::JoinResponse& a, const v1::WorkerScope& scope,
                                      int64_t epoch, int64_t step_in_epoch, int64_t global_step,
                                      bool final) {
@@ -448,6 +466,7 @@ StatusOr<bool> Worker::SaveAndCommit(const v1::JoinResponse& a, const v1::Worker
   struct stat st {};
   if (::stat(path.c_str(), &st) != 0) return InternalError(path + ": vanished after writing");
   NOCTUA_ASSIGN_OR_RETURN(uint32_t crc, FileCrc32(path));
+  CrashIfAsked("saved", global_step);
   v1::CommitCheckpointRequest req;
   *req.mutable_scope() = scope;
   v1::CheckpointRef* ref = req.mutable_checkpoint();
@@ -460,6 +479,7 @@ StatusOr<bool> Worker::SaveAndCommit(const v1::JoinResponse& a, const v1::Worker
   req.set_final(final);
   NOCTUA_ASSIGN_OR_RETURN(v1::CommitCheckpointResponse resp,
                           client_.Commit(req, [this] { return Abandon(); }));
+  CrashIfAsked("committed", global_step);
   for (const std::string& old : resp.release_paths()) {
     if (old.compare(0, dir.size() + 1, dir + "/") == 0) ::unlink(old.c_str());
   }

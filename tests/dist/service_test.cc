@@ -8,6 +8,8 @@
 // the parameters every rank ended with.
 #include <signal.h>
 
+#include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -180,6 +182,42 @@ TEST(ServiceTest, KillNineOfAWorkerMidEpoch) {
   ASSERT_NE(after, restore.end());
   EXPECT_GE(after->second, committed_before);
   EXPECT_LE(after->second, killed_at + job.checkpoint_every);
+}
+
+// Rank 0 killed (SIGKILL, through the worker's NOCTUA_TEST_CRASH hook) at the two moments of
+// a checkpoint: after writing step 16 but before committing it, and after the commit was
+// acknowledged. The survivor forms a round alone from the last commit (8 in the first case,
+// 16 in the second) and the job ends with every step committed once and the parameters of a
+// single-process replay of what was committed.
+TEST(ServiceTest, KillNineOfRankZeroBetweenSaveAndCommitAndAfterCommit) {
+  for (const std::string point : {"saved", "committed"}) {
+    SCOPED_TRACE(point);
+    Cluster cluster("crash-" + point);
+    cluster.StartCoordinator();
+    Job job;
+    job.min_workers = 1;
+    job.max_workers = 2;
+    job.heartbeat_timeout = 3;
+    StatusOr<std::string> id = cluster.Submit(job.Spec(cluster.dir() + "/ck"));
+    ASSERT_TRUE(id.ok()) << id.status();
+    // The victim joins first (rank 0 of the first round); the variable reaches its process
+    // only (the environment is copied when it starts).
+    ::setenv("NOCTUA_TEST_CRASH", (point + ":16").c_str(), 1);
+    cluster.StartWorker("victim", {"--job", *id});
+    ::unsetenv("NOCTUA_TEST_CRASH");
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    cluster.StartWorker("survivor", {"--job", *id});
+    EXPECT_EQ(cluster.worker("victim")->Wait(120), 128 + SIGKILL);
+    StatusOr<v1::JobStatus> st = cluster.WaitFor(*id, Ended, 150);
+    ASSERT_TRUE(st.ok()) << st.status();
+    ASSERT_EQ(st->state(), v1::JOB_SUCCEEDED) << st->message();
+    EXPECT_EQ(cluster.worker("survivor")->Wait(30), 0);
+    const auto restore = CheckResult(cluster, job, 1);
+    // Where the survivor's round after the crash (the last) started: the commit before step
+    // 16 when 16 was never committed, step 16 itself when it was.
+    ASSERT_FALSE(restore.empty());
+    EXPECT_EQ(restore.rbegin()->second, point == "saved" ? 8 : 16);
+  }
 }
 
 TEST(ServiceTest, KillNineOfTheCoordinatorThenRestartOnTheSameState) {
