@@ -70,6 +70,11 @@ StatusOr<v1::JobSpec> ValidateJobSpec(const v1::JobSpec& in, JobPlan* plan) {
   if (s.num_samples() <= 0) {
     return Bad("num_samples", fmt::format("must be > 0 (got {})", s.num_samples()));
   }
+  if (s.num_samples() > L::kNumSamples) {
+    return Bad("num_samples",
+               fmt::format("at most {} (got {}): one epoch's assignment of a rank must fit one "
+                           "message", L::kNumSamples, s.num_samples()));
+  }
   if (config->train.batch_size > s.num_samples()) {
     return InvalidArgumentError(fmt::format(
         "spec.config_json: train.batch_size: {} is larger than spec.num_samples ({})",

@@ -27,6 +27,12 @@ struct JobSpecLimits {
   static constexpr size_t kModel = 64;
   static constexpr size_t kConfigJson = 1 << 20;
   static constexpr size_t kPath = 4096;  // data_path, checkpoint_dir (PATH_MAX)
+  // One GetAssignment reply holds a rank's sample ids for the rest of an epoch (at most 4
+  // bytes each as varints below 2^28, plus a few a step): a single rank's share of 4 million
+  // pairs is 18 MiB (JobStoreTest), well inside the 64 MiB message limit; 20 million would not fit
+  // (78 MB) and would be built under the coordinator's lock. Larger epochs need assignments
+  // sent in pages or as (seed, range), which the protocol does not have yet.
+  static constexpr int64_t kNumSamples = 4'000'000;
 };
 
 // Returns the effective spec (zeros replaced by the documented defaults) and its plan.

@@ -130,6 +130,8 @@ TEST_F(JobStoreTest, MalformedSpecsNameTheField) {
       {[](v1::JobSpec* s) { s->set_min_workers(0); }, "spec.min_workers"},
       {[](v1::JobSpec* s) { s->set_max_workers(1); s->set_min_workers(2); }, "spec.max_workers"},
       {[](v1::JobSpec* s) { s->set_num_samples(0); }, "spec.num_samples"},
+      // An epoch whose assignment would not fit one reply (20 million pairs: 78 MB).
+      {[](v1::JobSpec* s) { s->set_num_samples(20'000'000); }, "spec.num_samples"},
       {[](v1::JobSpec* s) { s->set_model(""); }, "spec.model"},
       {[](v1::JobSpec* s) { s->set_model("../x"); }, "spec.model"},
       {[](v1::JobSpec* s) { s->set_checkpoint_dir("relative/dir"); }, "spec.checkpoint_dir"},
@@ -168,6 +170,23 @@ TEST_F(JobStoreTest, MalformedSpecsNameTheField) {
   EXPECT_EQ(st->spec().collective_timeout_s(), 60);
   EXPECT_EQ(st->steps_per_epoch(), 5);
   EXPECT_EQ(st->total_steps(), 10);
+}
+
+// The largest epoch a spec may ask for still gives a single rank an assignment that fits
+// one message (JobSpecLimits::kNumSamples).
+TEST_F(JobStoreTest, TheLargestEpochsAssignmentFitsOneMessage) {
+  const std::string job = Submit(Spec(1, 1, JobSpecLimits::kNumSamples, 8, 1));
+  ASSERT_EQ(Join("a").outcome(), v1::JoinResponse::ASSIGNED);
+  v1::GetAssignmentRequest req;
+  *req.mutable_scope() = Scope(job, "a", 1);
+  req.set_epoch(0);
+  auto asg = store_->GetAssignment(req);
+  ASSERT_TRUE(asg.ok()) << asg.status();
+  ASSERT_EQ(asg->steps_size(), JobSpecLimits::kNumSamples / 8);
+  const size_t bytes = asg->ByteSizeLong();
+  std::printf("assignment of %lld pairs to one rank: %.1f MiB\n",
+              static_cast<long long>(JobSpecLimits::kNumSamples), bytes / 1048576.0);
+  EXPECT_LT(bytes, 64u << 20);
 }
 
 TEST_F(JobStoreTest, RoundWaitsForTheGraceBetweenMinAndMax) {
