@@ -68,38 +68,71 @@ double MaxDiff(const std::vector<at::Tensor>& a, const std::vector<at::Tensor>& 
   return d;
 }
 
+// A job of `model` on the tiny dataset: `config` and `samples` as given, between `min_w` and
+// `max_w` workers, committing every `checkpoint_every` steps (0: at epoch ends) under `dir`.
+v1::JobSpec TinyJobSpec(const std::string& name, const std::string& model,
+                        const NoctuaConfig& config, int64_t samples, int micro_batch, int min_w,
+                        int max_w, const std::string& dir, int checkpoint_every) {
+  const testing::TinyDataset& data = testing::GetTinyDataset();
+  v1::JobSpec spec;
+  spec.set_name(name);
+  spec.set_model(model);
+  spec.set_model_options("{\"manifest\": \"" + data.manifest + "\"}");
+  spec.set_data_path(data.root);
+  spec.set_num_samples(samples);
+  spec.set_config_json(WriteJsonFields(config));
+  spec.set_micro_batch_size(micro_batch);
+  spec.set_min_workers(min_w);
+  spec.set_max_workers(max_w);
+  spec.set_checkpoint_dir(dir);
+  spec.set_checkpoint_every_steps(checkpoint_every);
+  spec.set_rendezvous_grace_s(0.5);
+  spec.set_collective_timeout_s(120);
+  return spec;
+}
+
+bool Ended(const v1::JobStatus& s) {
+  return s.state() == v1::JOB_SUCCEEDED || s.state() == v1::JOB_FAILED ||
+         s.state() == v1::JOB_CANCELLED;
+}
+
+// FeatNet's parameters as saved at `path`.
+std::vector<at::Tensor> FeatNetParamsAt(const NoctuaConfig& config, const std::string& path) {
+  std::unique_ptr<DataParallelModel> m = MakeModel(config, Method::kFeatNet);
+  int64_t epoch = 0, step = 0;
+  Status s = m ? m->Load(path, &epoch, &step) : InternalError("no model");
+  EXPECT_TRUE(s.ok()) << s;
+  return m ? Params(*m) : std::vector<at::Tensor>{};
+}
+
+// |got - expected| over |expected - start|, all parameters together: how far apart two runs
+// ended, as a share of how far training moved. Also returns |expected - start|.
+double RelativeUpdateDifference(const std::vector<at::Tensor>& got,
+                                const std::vector<at::Tensor>& expected,
+                                const std::vector<at::Tensor>& start, double* update_norm) {
+  EXPECT_EQ(got.size(), expected.size());
+  double moved2 = 0, diff2 = 0;
+  for (size_t i = 0; i < expected.size() && i < got.size(); ++i) {
+    moved2 += (expected[i] - start[i]).to(at::kDouble).pow(2).sum().item<double>();
+    diff2 += (got[i] - expected[i]).to(at::kDouble).pow(2).sum().item<double>();
+  }
+  *update_norm = std::sqrt(moved2);
+  return std::sqrt(diff2 / moved2);
+}
+
 TEST(JointServiceTest, TwoWorkersTrainTheJointModelAndMatchASingleProcess) {
   at::set_num_threads(1);  // the workers run with --threads 1: same kernels, same sums
-  const testing::TinyDataset& data = testing::GetTinyDataset();
   const NoctuaConfig config = JobConfig();
 
   Cluster cluster("joint2");
   cluster.StartCoordinator();
-  v1::JobSpec spec;
-  spec.set_name("joint-service-test");
-  spec.set_model("joint");
-  spec.set_model_options("{\"manifest\": \"" + data.manifest + "\"}");
-  spec.set_data_path(data.root);
-  spec.set_num_samples(kSamples);
-  spec.set_config_json(WriteJsonFields(config));
-  spec.set_micro_batch_size(1);
-  spec.set_min_workers(2);
-  spec.set_max_workers(2);
-  spec.set_checkpoint_dir(cluster.dir() + "/ck");
-  spec.set_checkpoint_every_steps(1);
-  spec.set_rendezvous_grace_s(0.5);
-  spec.set_collective_timeout_s(120);
+  const v1::JobSpec spec = TinyJobSpec("joint-service-test", "joint", config, kSamples, 1, 2, 2,
+                                       cluster.dir() + "/ck", 1);
   StatusOr<std::string> id = cluster.Submit(spec);
   ASSERT_TRUE(id.ok()) << id.status();
   cluster.StartWorker("w0", {"--job", *id});
   cluster.StartWorker("w1", {"--job", *id});
-  StatusOr<v1::JobStatus> st = cluster.WaitFor(
-      *id,
-      [](const v1::JobStatus& s) {
-        return s.state() == v1::JOB_SUCCEEDED || s.state() == v1::JOB_FAILED ||
-               s.state() == v1::JOB_CANCELLED;
-      },
-      400);
+  StatusOr<v1::JobStatus> st = cluster.WaitFor(*id, Ended, 400);
   ASSERT_TRUE(st.ok()) << st.status();
   ASSERT_EQ(st->state(), v1::JOB_SUCCEEDED) << st->message();
   const TrainSchedule schedule{kSamples, kBatch, 1};
@@ -203,41 +236,16 @@ TEST(OneLoopTest, TrainLocalAndOneAndTwoWorkerJobsTakeTheSameSteps) {
   StatusOr<std::string> resumed = TrainLocal(Method::kFeatNet, config, lo, {});
   ASSERT_TRUE(resumed.ok()) << resumed.status();
 
-  auto params_of = [&](const std::string& path) {
-    std::unique_ptr<DataParallelModel> m = MakeModel(config, Method::kFeatNet);
-    int64_t epoch = 0, step = 0;
-    Status s = m ? m->Load(path, &epoch, &step) : InternalError("no model");
-    EXPECT_TRUE(s.ok()) << s;
-    return m ? Params(*m) : std::vector<at::Tensor>{};
-  };
+  auto params_of = [&](const std::string& path) { return FeatNetParamsAt(config, path); };
   auto run_job = [&](int workers) {
     Cluster cluster("one-loop-" + std::to_string(workers));
     cluster.StartCoordinator();
-    v1::JobSpec spec;
-    spec.set_name("one-loop");
-    spec.set_model("featnet");
-    spec.set_model_options("{\"manifest\": \"" + data.manifest + "\"}");
-    spec.set_data_path(data.root);
-    spec.set_num_samples(samples);
-    spec.set_config_json(WriteJsonFields(config));
-    spec.set_micro_batch_size(0);
-    spec.set_min_workers(workers);
-    spec.set_max_workers(workers);
-    spec.set_checkpoint_dir(cluster.dir() + "/ck");
-    spec.set_checkpoint_every_steps(0);
-    spec.set_rendezvous_grace_s(0.5);
-    spec.set_collective_timeout_s(120);
-    StatusOr<std::string> id = cluster.Submit(spec);
+    StatusOr<std::string> id = cluster.Submit(TinyJobSpec(
+        "one-loop", "featnet", config, samples, 0, workers, workers, cluster.dir() + "/ck", 0));
     EXPECT_TRUE(id.ok()) << id.status();
     if (!id.ok()) return std::vector<at::Tensor>{};
     for (int w = 0; w < workers; ++w) cluster.StartWorker("w" + std::to_string(w), {"--job", *id});
-    StatusOr<v1::JobStatus> st = cluster.WaitFor(
-        *id,
-        [](const v1::JobStatus& s) {
-          return s.state() == v1::JOB_SUCCEEDED || s.state() == v1::JOB_FAILED ||
-                 s.state() == v1::JOB_CANCELLED;
-        },
-        400);
+    StatusOr<v1::JobStatus> st = cluster.WaitFor(*id, Ended, 400);
     EXPECT_TRUE(st.ok() && st->state() == v1::JOB_SUCCEEDED)
         << (st.ok() ? st->message() : st.status().ToString());
     for (int w = 0; w < workers; ++w) {
@@ -317,21 +325,8 @@ TEST(OneLoopTest, AJobResumedAtAnotherWorldSizeContinuesTheSameTrajectory) {
 
   Cluster cluster("resized");
   cluster.StartCoordinator();
-  v1::JobSpec spec;
-  spec.set_name("resized");
-  spec.set_model("featnet");
-  spec.set_model_options("{\"manifest\": \"" + data.manifest + "\"}");
-  spec.set_data_path(data.root);
-  spec.set_num_samples(samples);
-  spec.set_config_json(WriteJsonFields(config));
-  spec.set_micro_batch_size(0);
-  spec.set_min_workers(1);
-  spec.set_max_workers(2);
-  spec.set_checkpoint_dir(cluster.dir() + "/ck");
-  spec.set_checkpoint_every_steps(1);
-  spec.set_rendezvous_grace_s(0.5);
-  spec.set_collective_timeout_s(120);
-  StatusOr<std::string> id = cluster.Submit(spec);
+  StatusOr<std::string> id = cluster.Submit(
+      TinyJobSpec("resized", "featnet", config, samples, 0, 1, 2, cluster.dir() + "/ck", 1));
   ASSERT_TRUE(id.ok()) << id.status();
   cluster.StartWorker("first", {"--job", *id});
   StatusOr<v1::JobStatus> st = cluster.WaitFor(
@@ -345,13 +340,7 @@ TEST(OneLoopTest, AJobResumedAtAnotherWorldSizeContinuesTheSameTrajectory) {
   ASSERT_LT(stopped_at, schedule.total_steps()) << "the first worker trained the whole job";
 
   for (const char* w : {"second", "third"}) cluster.StartWorker(w, {"--job", *id});
-  st = cluster.WaitFor(
-      *id,
-      [](const v1::JobStatus& s) {
-        return s.state() == v1::JOB_SUCCEEDED || s.state() == v1::JOB_FAILED ||
-               s.state() == v1::JOB_CANCELLED;
-      },
-      400);
+  st = cluster.WaitFor(*id, Ended, 400);
   ASSERT_TRUE(st.ok() && st->state() == v1::JOB_SUCCEEDED)
       << (st.ok() ? st->message() : st.status().ToString());
   EXPECT_GE(st->round(), 2);
@@ -363,30 +352,20 @@ TEST(OneLoopTest, AJobResumedAtAnotherWorldSizeContinuesTheSameTrajectory) {
     EXPECT_NE(log.find("\"world\":2,"), std::string::npos) << w << " trained in no round of two";
   }
 
-  auto params_of = [&](const std::string& path) {
-    std::unique_ptr<DataParallelModel> m = MakeModel(config, Method::kFeatNet);
-    int64_t epoch = 0, step = 0;
-    Status s = m ? m->Load(path, &epoch, &step) : InternalError("no model");
-    EXPECT_TRUE(s.ok()) << s;
-    return m ? Params(*m) : std::vector<at::Tensor>{};
-  };
+  auto params_of = [&](const std::string& path) { return FeatNetParamsAt(config, path); };
   const std::vector<at::Tensor> expected = params_of(*local);
   const std::vector<at::Tensor> resized = params_of(cluster.final_state_dir() + "/rank-0.nck");
   std::unique_ptr<DataParallelModel> initial = MakeModel(config, Method::kFeatNet);
   ASSERT_NE(initial, nullptr);
   const std::vector<at::Tensor> start = Params(*initial);
   ASSERT_EQ(resized.size(), expected.size());
-  double moved2 = 0, diff2 = 0;
-  for (size_t i = 0; i < expected.size(); ++i) {
-    moved2 += (expected[i] - start[i]).to(at::kDouble).pow(2).sum().item<double>();
-    diff2 += (resized[i] - expected[i]).to(at::kDouble).pow(2).sum().item<double>();
-  }
-  const double relative = std::sqrt(diff2 / moved2);
+  double update = 0;
+  const double relative = RelativeUpdateDifference(resized, expected, start, &update);
   std::printf("resized job: stopped at step %lld of %lld, |update| %.3g, resized - local: %.3g "
               "of it\n",
               static_cast<long long>(stopped_at), static_cast<long long>(schedule.total_steps()),
-              std::sqrt(moved2), relative);
-  EXPECT_GT(std::sqrt(moved2), 1e-3);
+              update, relative);
+  EXPECT_GT(update, 1e-3);
   EXPECT_LT(relative, 0.1);
 }
 
