@@ -11,7 +11,9 @@ if(NOCTUA_WITH_TORCH)
   add_library(noctua_localize
     sparse_localizer.cc
     classical_localizer.cc
+    lightglue_matching.cc
     xfeat_localizer.cc
+    disk_localizer.cc
     learned_localizer.cc
     create_localizer.cc
     evaluation.cc)

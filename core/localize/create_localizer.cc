@@ -2,6 +2,7 @@
 
 #include "core/config/config.h"
 #include "core/localize/classical_localizer.h"
+#include "core/localize/disk_localizer.h"
 #include "core/localize/learned_localizer.h"
 #include "core/localize/localizer.h"
 #include "core/localize/xfeat_localizer.h"
@@ -33,6 +34,10 @@ StatusOr<std::unique_ptr<Localizer>> CreateLocalizer(const LocalizerSpec& spec,
                                       : nullptr,
                                   config.features.classical.sgbm,
                                   config.camera.min_depth, config.camera.max_depth, spec.device);
+    case FeatureSource::kDisk:
+      return CreateDiskLocalizer(config.features.disk, config.features.disk_lightglue,
+                                 config.features.classical.sgbm, config.camera.min_depth,
+                                 config.camera.max_depth, spec.device);
     case FeatureSource::kFeatNet:
       break;
   }

@@ -11,6 +11,7 @@
 #include <fmt/format.h>
 
 #include "core/data/sha256.h"
+#include "core/localize/lightglue_matching.h"
 #include "core/localize/sparse_localizer.h"
 #include "core/models/device_name.h"
 #include "core/models/lightglue.h"
@@ -78,7 +79,9 @@ class XFeatSparseFeatures final : public SparseFeatures {
         return InvalidArgumentError("xfeat: descriptors must be continuous CV_32F rows of 64");
       }
     }
-    if (glue_.has_value()) return MatchWithGlue(source, target);
+    if (glue_.has_value()) {
+      return MatchWithLightGlue(glue_->net, glue_->params, source, target, "xfeat-lighterglue");
+    }
     return CatchTorchErrors("xfeat", [&]() -> StatusOr<std::vector<FeatureMatch>> {
       const auto tensor = [&](const cv::Mat& m) {
         return at::from_blob(const_cast<uint8_t*>(m.data), {m.rows, 64}, at::kFloat)
@@ -95,36 +98,6 @@ class XFeatSparseFeatures final : public SparseFeatures {
   }
 
  private:
-  StatusOr<std::vector<FeatureMatch>> MatchWithGlue(const ClassicalFeatures& source,
-                                                    const ClassicalFeatures& target) const {
-    const auto features = [](const ClassicalFeatures& f) {
-      LightGlueFeatures g;
-      const int64_t n = static_cast<int64_t>(f.size());
-      g.points = at::empty({n, 2}, at::kFloat);
-      float* p = g.points.data_ptr<float>();
-      for (int64_t i = 0; i < n; ++i) {
-        p[2 * i] = static_cast<float>(f.points[static_cast<size_t>(i)].x());
-        p[2 * i + 1] = static_cast<float>(f.points[static_cast<size_t>(i)].y());
-      }
-      g.descriptors = at::from_blob(const_cast<uint8_t*>(f.descriptors.data), {n, 64}, at::kFloat);
-      g.width = f.image_width;
-      g.height = f.image_height;
-      return g;
-    };
-    return CatchTorchErrors("xfeat-lighterglue", [&]() -> StatusOr<std::vector<FeatureMatch>> {
-      NOCTUA_ASSIGN_OR_RETURN(
-          const LightGlueMatches m,
-          glue_->net.Match(features(source), features(target), glue_->params));
-      std::vector<FeatureMatch> out;
-      out.reserve(m.pairs.size());
-      for (size_t k = 0; k < m.pairs.size(); ++k) {
-        // FeatureMatch holds a distance: 1 - the match probability keeps "smaller is better".
-        out.push_back({m.pairs[k].first, m.pairs[k].second, 1.0 - m.scores[k]});
-      }
-      return out;
-    });
-  }
-
   XFeat net_;
   XFeatOptions options_;
   std::optional<Glue> glue_;

@@ -35,6 +35,7 @@ if(NOCTUA_WITH_TORCH)
     block_matching.cc
     pretrained_weights.cc
     xfeat.cc
+    disk.cc
     lightglue.cc)
   target_link_libraries(noctua_models
     PUBLIC noctua_models_base noctua_geometry_torch noctua_geometry noctua_util

@@ -44,6 +44,8 @@ std::vector<MethodInfo> BuildTable() {
                0, {none, none}});
   t.push_back({Method::kXFeatLighterGlue, "xfeat-lighterglue", "XFeat + LighterGlue (pretrained)",
                IT::kNone, FS::kXFeat, false, false, 0, {none, none}});
+  t.push_back({Method::kDiskLightGlue, "disk-lightglue", "DISK + LightGlue (pretrained)",
+               IT::kNone, FS::kDisk, false, false, 0, {none, none}});
   return t;
 }
 

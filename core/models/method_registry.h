@@ -13,6 +13,8 @@
 //   xfeat                  pretrained XFeat (PyPI weights) + mutual nearest neighbours + stereo
 //                          + RANSAC: what a practitioner would run instead (extra row)
 //   xfeat-lighterglue      the same keypoints matched by the pretrained LighterGlue (extra row)
+//   disk-lightglue         pretrained DISK matched by the pretrained LightGlue for DISK (PyPI
+//                          weights) + stereo + RANSAC (extra row)
 // Thread-safety: immutable tables; all functions are pure.
 #ifndef NOCTUA_CORE_MODELS_METHOD_REGISTRY_H_
 #define NOCTUA_CORE_MODELS_METHOD_REGISTRY_H_
@@ -39,12 +41,13 @@ enum class Method {
   kOrb,
   kXFeat,
   kXFeatLighterGlue,
+  kDiskLightGlue,
 };
 
 // The image transform in front of the features.
 enum class ImageTransform { kNone, kTransNet, kSumLog, kSumLogE, kMlpE };
 // Where keypoints and descriptors come from.
-enum class FeatureSource { kFeatNet, kSurf, kSift, kOrb, kXFeat };
+enum class FeatureSource { kFeatNet, kSurf, kSift, kOrb, kXFeat, kDisk };
 
 // Which losses a training stage sums (weights in the "train" config section).
 struct LossSet {
@@ -86,7 +89,7 @@ struct MethodInfo {
   }
 };
 
-// Every method, in the order of the paper's Table 1 (then sift, orb, xfeat).
+// Every method, in the order of the paper's Table 1 (then sift, orb and the pretrained rows).
 const std::vector<MethodInfo>& AllMethods();
 const MethodInfo& GetMethodInfo(Method method);
 std::string_view MethodName(Method method);

@@ -7,7 +7,7 @@ if(NOCTUA_WITH_TORCH)
     SOURCES tensor_file_test.cc vgg16_test.cc transnet_test.cc perceptual_loss_test.cc
             feature_ops_test.cc featnet_test.cc soft_matcher_test.cc stereo_points_test.cc
             pose_losses_test.cc colourspace_test.cc pair_pipeline_test.cc autocast_test.cc
-            recompute_test.cc device_name_test.cc xfeat_test.cc lightglue_test.cc
+            recompute_test.cc device_name_test.cc xfeat_test.cc lightglue_test.cc disk_test.cc
     LIBS noctua_models
     TIMEOUT 300)
   # The VGG16 import test runs tools/convert_vgg16.py with Debian's python3-torchvision.

@@ -11,8 +11,9 @@ runs on CPU with one thread. The features are the package's own XFeat detectAndC
 two seeded images of xfeat_reference.py ("a" 192 x 256, "b" a shifted, darker view of it).
 Writes the inputs, the log assignment of a full pass without pruning, and the matches and
 scores of the package's LighterGlue forward with its defaults (point pruning at width
-confidence 0.95, threshold 0.1), without pruning, and with threshold 0.5. Needs Debian's
-python3-torch.
+confidence 0.95, threshold 0.1), without pruning, and with threshold 0.5, and the unpruned pass
+again in float64 (how far float32 rounding alone moves the package's own answer on this
+machine). Needs Debian's python3-torch.
 """
 
 import argparse
@@ -77,6 +78,15 @@ def main():
                         (f"{label}.scores", r["scores"][0].float())]
                 if label == "unpruned":
                     out.append(("unpruned.log_assignment", r["log_assignment"][0].float()))
+            # The same full pass in float64: how far float32 rounding alone moves the package's
+            # own answer on this machine (the C++ side's tolerance is measured against it).
+            net.double()
+            net.conf.width_confidence = -1
+            r = glue({k: v.double() if v.is_floating_point() else v for k, v in data.items()},
+                     min_conf=0.1)
+            out += [("unpruned64.log_assignment", r["log_assignment"][0].float()),
+                    ("unpruned64.matches", r["matches"][0].long()),
+                    ("unpruned64.scores", r["scores"][0].float())]
     finally:
         shutil.rmtree(unpacked)
     write_ntf(a.out, [(n, t.clone().contiguous()) for n, t in out])

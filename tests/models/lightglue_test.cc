@@ -1,5 +1,6 @@
 #include "core/models/lightglue.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -99,18 +100,41 @@ TEST(LightGlueTest, MatchesThePackagesOwnCodeOnTheSameFeatures) {
   ASSERT_GT(a.points.size(0), 300);
   ASSERT_GT(b.points.size(0), 300);
 
+  // Six attention layers amplify float32 rounding unevenly: on some CPUs the package's own
+  // float32 log assignment departs from its float64 one by 1e-2 at a few entries (measured
+  // 2026-12-24 on an AMD EPYC: 0.012 at an entry of -10.3). So both are measured against the
+  // float64 pass, and the port may depart from it by twice what the package's float32 does
+  // (at least 1e-3 and, for probabilities, 1e-4).
   StatusOr<at::Tensor> log_assignment = net->LogAssignment(a, b);
   ASSERT_TRUE(log_assignment.ok()) << log_assignment.status();
   const at::Tensor theirs = Get(*ref, "unpruned.log_assignment");
+  const at::Tensor exact = Get(*ref, "unpruned64.log_assignment");
   ASSERT_TRUE(log_assignment->sizes().equals(theirs.sizes()));
+  ASSERT_TRUE(exact.sizes().equals(theirs.sizes()));
   // Compared where a probability is worth the name: far below, log values of -50 and less
   // differ in float rounding of a large exponent and decide nothing.
-  const at::Tensor relevant = theirs > -20;
-  const double diff = (*log_assignment - theirs).abs().masked_select(relevant).max().item<double>();
-  std::printf("log assignment: max |difference| %.3g over %lld of %lld entries > -20\n", diff,
-              static_cast<long long>(relevant.sum().item<int64_t>()),
+  const at::Tensor relevant = exact > -20;
+  const auto max_diff = [&](const at::Tensor& x) {
+    return (x - exact).abs().masked_select(relevant).max().item<double>();
+  };
+  const double diff = max_diff(*log_assignment), spread = max_diff(theirs);
+  std::printf("log assignment against float64: max |difference| %.3g here, %.3g in the "
+              "package's float32, over %lld of %lld entries > -20\n",
+              diff, spread, static_cast<long long>(relevant.sum().item<int64_t>()),
               static_cast<long long>(theirs.numel()));
-  EXPECT_LT(diff, 1e-3);
+  EXPECT_LT(diff, std::max(1e-3, 2 * spread));
+  // The same spread for the match probabilities of the unpruned pass.
+  const auto exact_matches = ReferenceMatches(*ref, "unpruned64");
+  double score_spread = 0;
+  for (const auto& [pair, score] : ReferenceMatches(*ref, "unpruned")) {
+    const auto it = exact_matches.find(pair);
+    if (it != exact_matches.end()) {
+      score_spread = std::max(score_spread, std::abs(static_cast<double>(score) - it->second));
+    }
+  }
+  const double score_bound = std::max(1e-4, 2 * score_spread);
+  std::printf("match probabilities: the package's float32 departs from its float64 by %.3g\n",
+              score_spread);
 
   struct Case {
     const char* label;
@@ -138,7 +162,7 @@ TEST(LightGlueTest, MatchesThePackagesOwnCodeOnTheSameFeatures) {
     // so at most one in a hundred may differ either way.
     EXPECT_GE(same, static_cast<int>(0.99 * expected.size()));
     EXPECT_GE(same, static_cast<int>(0.99 * mine->pairs.size()));
-    EXPECT_LT(score_diff, 1e-4);
+    EXPECT_LT(score_diff, score_bound);
     EXPECT_EQ(mine->layers_run, 6);
   }
 }

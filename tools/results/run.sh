@@ -215,6 +215,14 @@ if [ -f "$(dirname "$xfeat_weights")/xfeat_lighterglue.ntf" ]; then
 else
   log "xfeat-lighterglue: no LighterGlue weights beside $xfeat_weights (tools/fetch_xfeat.sh)"
 fi
+# The pretrained DISK + LightGlue row, when both weight files are there (tools/fetch_lightglue.sh).
+weights_dir="$(dirname "$xfeat_weights")"
+if [ -f "$weights_dir/disk.ntf" ] && [ -f "$weights_dir/disk_lightglue.ntf" ]; then
+  classical+=(disk-lightglue)
+else
+  log "disk-lightglue: no disk.ntf and disk_lightglue.ntf in $weights_dir (tools/fetch_lightglue.sh)"
+fi
+pretrained=(xfeat xfeat-lighterglue disk-lightglue)
 evaluate() {  # evaluate WORLD METHOD
   local wd="$1" m="$2" j="$out/eval/$1-$2.json" args=()
   wanted "$m" || return 0
@@ -222,7 +230,7 @@ evaluate() {  # evaluate WORLD METHOD
   if [[ " ${learned[*]} " == *" $m "* ]]; then
     [ -f "$out/train/$m/$m.ckpt" ] || { log "eval $wd $m: no checkpoint, skipped"; return 0; }
     args=(--checkpoint "$m=$out/train/$m/$m.ckpt" --device "$device")
-  elif [ "$m" = xfeat ] || [ "$m" = xfeat-lighterglue ]; then
+  elif [[ " ${pretrained[*]} " == *" $m "* ]]; then
     args=(--device "$device")  # networks too: on the device the learned rows use
   fi
   spawn "eval-$wd-$m" "$bin/noctua" --config "$out/config-A.json" eval --data "$out/world-$wd" \

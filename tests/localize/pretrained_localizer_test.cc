@@ -10,6 +10,7 @@
 #include "core/data/manifest.h"
 #include "core/data/utias_layout.h"
 #include "core/localize/localizer.h"
+#include "core/models/lightglue.h"
 #include "tests/support/stereo_frames.h"
 #include "tests/support/tiny_dataset.h"
 
@@ -141,6 +142,61 @@ TEST(XFeatLocalizerTest, TheLighterGlueRowNamesBothWeightFiles) {
   config.features.lighterglue.weights = ::testing::TempDir() + "/missing/glue.ntf";
   spec.method = "xfeat";
   EXPECT_TRUE(CreateLocalizer(spec, config).ok());
+}
+
+// DISK's keypoints (integer pixels, RGB input) go through the same stereo and RANSAC; its
+// LightGlue matches them. Measured (2026-12-24): see the printout; the bound is the XFeat
+// row's, half of the pairs by day and at night.
+TEST(DiskLightGlueLocalizerTest, LocalizesRenderedDayAndNightPairs) {
+  for (const double hour : {12.5, 22.0}) {
+    SCOPED_TRACE(hour);
+    const testing::TinyDataset& tiny = GetTinyDataset(World(hour));
+    const Tally disk = Evaluate("disk-lightglue", tiny);
+    const Tally sift = Evaluate("sift", tiny);
+    std::printf("repeats at %.1f h: disk-lightglue %d / %d within 0.25 m and 2 deg (%d "
+                "localized); sift %d / %d (%d)\n",
+                hour, disk.within, disk.pairs, disk.localized, sift.within, sift.pairs,
+                sift.localized);
+    ASSERT_GT(disk.pairs, 0);
+    EXPECT_GE(2 * disk.within, disk.pairs);
+    if (hour > 20) {
+      EXPECT_GT(disk.within, sift.within);
+    }
+  }
+}
+
+TEST(DiskLightGlueLocalizerTest, NamesBothWeightFilesAndRefusesBadOptions) {
+  const testing::TinyDataset& tiny = GetTinyDataset(World(12.5));
+  LocalizerSpec spec;
+  spec.method = "disk-lightglue";
+  StatusOr<std::unique_ptr<Localizer>> a = CreateLocalizer(spec, tiny.config);
+  ASSERT_TRUE(a.ok()) << a.status();
+  EXPECT_EQ((*a)->method(), "disk-lightglue");
+  // disk-lightglue@<DISK's digest>+<LightGlue's>
+  EXPECT_EQ((*a)->model_version().rfind("disk-lightglue@", 0), 0u) << (*a)->model_version();
+  EXPECT_EQ((*a)->model_version().size(), 15u + 12u + 1u + 12u) << (*a)->model_version();
+
+  for (const bool glue : {false, true}) {
+    NoctuaConfig config = tiny.config;
+    (glue ? config.features.disk_lightglue.weights : config.features.disk.weights) =
+        ::testing::TempDir() + "/missing/weights.ntf";
+    StatusOr<std::unique_ptr<Localizer>> missing = CreateLocalizer(spec, config);
+    ASSERT_EQ(missing.status().code(), StatusCode::kNotFound) << missing.status();
+    EXPECT_NE(missing.status().message().find("tools/fetch_lightglue.sh"), std::string::npos)
+        << missing.status();
+  }
+  NoctuaConfig config = tiny.config;
+  // XFeat's LighterGlue reads 64-d descriptors, not DISK's 128.
+  config.features.disk_lightglue.weights = DefaultLighterGlueWeightsPath();
+  StatusOr<std::unique_ptr<Localizer>> wrong = CreateLocalizer(spec, config);
+  ASSERT_EQ(wrong.status().code(), StatusCode::kInvalidArgument) << wrong.status();
+  EXPECT_NE(wrong.status().message().find("128"), std::string::npos) << wrong.status();
+  config = tiny.config;
+  config.features.disk.nms_window = 4;
+  EXPECT_EQ(CreateLocalizer(spec, config).status().code(), StatusCode::kInvalidArgument);
+  config = tiny.config;
+  config.features.disk_lightglue.filter_threshold = -0.5;
+  EXPECT_EQ(CreateLocalizer(spec, config).status().code(), StatusCode::kInvalidArgument);
 }
 
 }  // namespace
