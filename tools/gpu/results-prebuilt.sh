@@ -84,14 +84,26 @@ budget() {
 
   # NOCTUA_RESULTS_FIRST narrows step 3 (e.g. featnet,joint: a row left out is not trained,
   # and step 4 skips its evaluation); NOCTUA_RESULTS_REST narrows step 4 to some of its rows
-  # where the lease is short.
+  # where the lease is short. The first call records its rows in $res/first-rows and every
+  # later call keeps them: a later call without the variable once took the default rows for
+  # "not trained yet" and spent its lease on them instead of step 4 (2026-12-24).
   first="${NOCTUA_RESULTS_FIRST:-featnet,joint,transnet-surf}"
+  if [ -f "$res/first-rows" ]; then
+    recorded="$(cat "$res/first-rows")"
+    if [ -n "${NOCTUA_RESULTS_FIRST:-}" ] && [ "$NOCTUA_RESULTS_FIRST" != "$recorded" ]; then
+      log "NOCTUA_RESULTS_FIRST=$NOCTUA_RESULTS_FIRST ignored: the first call trained $recorded"
+    fi
+    first="$recorded"
+  fi
   case ",$first," in
     *,featnet,*) ;;
     *) log "NOCTUA_RESULTS_FIRST=$first lacks featnet, which every later row needs"; exit 1 ;;
   esac
+  echo "$first" > "$res/first-rows"
+  first_done=true
+  for m in ${first//,/ }; do [ -f "$res/train/$m/$m.ckpt" ] || first_done=false; done
   rest="${NOCTUA_RESULTS_REST:-transnet,transnet-after-featnet,sumlog,sumlog-e,mlp-e}"
-  if [ ! -f "$res/train/featnet/featnet.ckpt" ] || [ ! -f "$res/train/joint/joint.ckpt" ]; then
+  if [ "$first_done" = false ]; then
     # What the deadline leaves after 25 s of start-up and about 90 s of evaluation.
     t="$(budget "$train_s" 90)"
     room "$t" "training $first" && log "training $first for $t s each" &&
