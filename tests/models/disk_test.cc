@@ -59,8 +59,9 @@ at::Tensor Get(const NamedTensors& r, const std::string& name) {
 std::map<std::pair<int, int>, int64_t> PointIndex(const at::Tensor& points) {
   std::map<std::pair<int, int>, int64_t> out;
   for (int64_t i = 0; i < points.size(0); ++i) {
-    out[{static_cast<int>(points[i][0].item<float>()), static_cast<int>(points[i][1].item<float>())}] =
-        i;
+    const int x = static_cast<int>(points[i][0].item<float>());
+    const int y = static_cast<int>(points[i][1].item<float>());
+    out[{x, y}] = i;
   }
   return out;
 }
@@ -249,14 +250,15 @@ TEST(DiskLightGlueTest, MatchesThePackagesOwnCodeOnItsFeatures) {
       score_diff =
           std::max(score_diff, std::abs(static_cast<double>(mine->scores[k]) - it->second));
     }
+    const int64_t their_layers = Get(*ref, std::string(c.label) + ".stop")[0].item<int64_t>();
     std::printf("%s: %zu matches here, %zu in the package, %d shared, max |score difference| "
                 "%.3g, layers %d (package %lld)\n",
                 c.label, mine->pairs.size(), expected.size(), same, score_diff, mine->layers_run,
-                static_cast<long long>(Get(*ref, std::string(c.label) + ".stop")[0].item<int64_t>()));
+                static_cast<long long>(their_layers));
     EXPECT_GE(same, static_cast<int>(0.99 * expected.size()));
     EXPECT_GE(same, static_cast<int>(0.99 * mine->pairs.size()));
     EXPECT_LT(score_diff, 1e-3);
-    EXPECT_EQ(mine->layers_run, Get(*ref, std::string(c.label) + ".stop")[0].item<int64_t>());
+    EXPECT_EQ(mine->layers_run, their_layers);
   }
 }
 

@@ -153,7 +153,8 @@ TEST(LightGlueTest, MatchesThePackagesOwnCodeOnTheSameFeatures) {
       const auto it = expected.find(mine->pairs[k]);
       if (it == expected.end()) continue;
       ++same;
-      score_diff = std::max(score_diff, std::abs(static_cast<double>(mine->scores[k]) - it->second));
+      score_diff =
+          std::max(score_diff, std::abs(static_cast<double>(mine->scores[k]) - it->second));
     }
     std::printf("%s: %zu matches here, %zu in the package, %d shared, max |score difference| "
                 "%.3g\n",
