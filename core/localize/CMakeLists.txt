@@ -12,8 +12,10 @@ if(NOCTUA_WITH_TORCH)
     sparse_localizer.cc
     classical_localizer.cc
     lightglue_matching.cc
+    pretrained_features.cc
     xfeat_localizer.cc
     disk_localizer.cc
+    aliked_localizer.cc
     learned_localizer.cc
     create_localizer.cc
     evaluation.cc)

@@ -1,6 +1,7 @@
 #include <fmt/format.h>
 
 #include "core/config/config.h"
+#include "core/localize/aliked_localizer.h"
 #include "core/localize/classical_localizer.h"
 #include "core/localize/disk_localizer.h"
 #include "core/localize/learned_localizer.h"
@@ -38,6 +39,10 @@ StatusOr<std::unique_ptr<Localizer>> CreateLocalizer(const LocalizerSpec& spec,
       return CreateDiskLocalizer(config.features.disk, config.features.disk_lightglue,
                                  config.features.classical.sgbm, config.camera.min_depth,
                                  config.camera.max_depth, spec.device);
+    case FeatureSource::kAliked:
+      return CreateAlikedLocalizer(config.features.aliked, config.features.aliked_lightglue,
+                                   config.features.classical.sgbm, config.camera.min_depth,
+                                   config.camera.max_depth, spec.device);
     case FeatureSource::kFeatNet:
       break;
   }

@@ -1,6 +1,5 @@
 #include "core/localize/disk_localizer.h"
 
-#include <cstring>
 #include <utility>
 
 #include <ATen/ATen.h>
@@ -8,6 +7,7 @@
 
 #include "core/data/sha256.h"
 #include "core/localize/lightglue_matching.h"
+#include "core/localize/pretrained_features.h"
 #include "core/localize/sparse_localizer.h"
 #include "core/models/device_name.h"
 #include "core/models/disk.h"
@@ -30,38 +30,13 @@ class DiskSparseFeatures final : public SparseFeatures {
   std::string_view name() const override { return "disk-lightglue"; }
 
   StatusOr<ClassicalFeatures> Extract(const cv::Mat& left) const override {
-    if (left.depth() != CV_8U || (left.channels() != 1 && left.channels() != 3)) {
-      return InvalidArgumentError("disk: expected an 8-bit grey or RGB image");
-    }
+    NOCTUA_ASSIGN_OR_RETURN(const at::Tensor x,
+                            ImageToTensor(left, net_.device(), /*rgb=*/true, "disk"));
     return CatchTorchErrors("disk", [&]() -> StatusOr<ClassicalFeatures> {
-      const cv::Mat image = left.isContinuous() ? left : left.clone();
-      // H x W x C bytes -> 1 x 3 x H x W in [0, 1]; grey is repeated into three channels, as
-      // the package does.
-      at::Tensor x = at::from_blob(const_cast<uint8_t*>(image.ptr<uint8_t>()),
-                                   {1, image.rows, image.cols, image.channels()}, at::kByte)
-                         .permute({0, 3, 1, 2})
-                         .to(net_.device(), at::kFloat)
-                         .div_(255.0);
-      if (x.size(1) == 1) x = x.expand({1, 3, x.size(2), x.size(3)});
-      NOCTUA_ASSIGN_OR_RETURN(DiskKeypoints k, net_.Detect(x, detect_));
-      const at::Tensor points = k.points.cpu().contiguous();
-      const at::Tensor desc = k.descriptors.cpu().contiguous();
-      const int n = static_cast<int>(points.size(0));
-      ClassicalFeatures f;
-      f.image_width = image.cols;
-      f.image_height = image.rows;
-      const float* p = points.data_ptr<float>();
-      for (int i = 0; i < n; ++i) {
-        f.points.emplace_back(p[2 * i], p[2 * i + 1]);
-        f.sizes.push_back(detect_.window);  // DISK has no scale: its suppression window
-        f.angles.push_back(0.0);
-      }
-      f.descriptors = cv::Mat(n, Disk::kDescriptorDim, CV_32F);
-      if (n > 0) {
-        std::memcpy(f.descriptors.data, desc.data_ptr<float>(),
-                    sizeof(float) * n * Disk::kDescriptorDim);
-      }
-      return f;
+      NOCTUA_ASSIGN_OR_RETURN(const DiskKeypoints k, net_.Detect(x, detect_));
+      // DISK has no scale: its suppression window is the keypoint's size.
+      return ToClassicalFeatures(k.points, k.descriptors, Disk::kDescriptorDim, detect_.window,
+                                 left.cols, left.rows);
     });
   }
 

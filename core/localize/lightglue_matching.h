@@ -1,6 +1,6 @@
 // LightGlue (core/models/lightglue.h) as the matcher of a sparse row: the pretrained rows that
-// match with it (xfeat-lighterglue, disk-lightglue) hand it their keypoints and descriptors in
-// the sparse pipeline's form.
+// match with it (xfeat-lighterglue, disk-lightglue, aliked-lightglue) hand it their keypoints
+// and descriptors in the sparse pipeline's form.
 // Thread-safety: pure function; LightGlue::Match may run concurrently.
 #ifndef NOCTUA_CORE_LOCALIZE_LIGHTGLUE_MATCHING_H_
 #define NOCTUA_CORE_LOCALIZE_LIGHTGLUE_MATCHING_H_

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <optional>
 #include <utility>
 #include <vector>
@@ -12,6 +11,7 @@
 
 #include "core/data/sha256.h"
 #include "core/localize/lightglue_matching.h"
+#include "core/localize/pretrained_features.h"
 #include "core/localize/sparse_localizer.h"
 #include "core/models/device_name.h"
 #include "core/models/lightglue.h"
@@ -38,36 +38,15 @@ class XFeatSparseFeatures final : public SparseFeatures {
   }
 
   StatusOr<ClassicalFeatures> Extract(const cv::Mat& left) const override {
-    if (left.depth() != CV_8U || (left.channels() != 1 && left.channels() != 3)) {
-      return InvalidArgumentError("xfeat: expected an 8-bit grey or RGB image");
-    }
+    NOCTUA_ASSIGN_OR_RETURN(const at::Tensor x,
+                            ImageToTensor(left, net_.device(), /*rgb=*/false, "xfeat"));
     return CatchTorchErrors("xfeat", [&]() -> StatusOr<ClassicalFeatures> {
-      const cv::Mat image = left.isContinuous() ? left : left.clone();
-      // H x W x C bytes -> 1 x C x H x W in [0, 1], as the package's numpy entry point.
-      const at::Tensor x = at::from_blob(const_cast<uint8_t*>(image.ptr<uint8_t>()),
-                                         {1, image.rows, image.cols, image.channels()}, at::kByte)
-                               .permute({0, 3, 1, 2})
-                               .to(net_.device(), at::kFloat)
-                               .div_(255.0);
       const int top_k = glue_.has_value() ? std::min(options_.top_k, glue_->max_keypoints)
                                           : options_.top_k;
-      NOCTUA_ASSIGN_OR_RETURN(XFeatKeypoints k,
+      NOCTUA_ASSIGN_OR_RETURN(const XFeatKeypoints k,
                               net_.Detect(x, top_k, options_.detection_threshold));
-      const at::Tensor points = k.points.cpu().contiguous();
-      const at::Tensor desc = k.descriptors.cpu().contiguous();
-      const int n = static_cast<int>(points.size(0));
-      ClassicalFeatures f;
-      f.image_width = image.cols;
-      f.image_height = image.rows;
-      const float* p = points.data_ptr<float>();
-      for (int i = 0; i < n; ++i) {
-        f.points.emplace_back(p[2 * i], p[2 * i + 1]);
-        f.sizes.push_back(8.0);  // one cell of the 1/8 descriptor map
-        f.angles.push_back(0.0);
-      }
-      f.descriptors = cv::Mat(n, 64, CV_32F);
-      if (n > 0) std::memcpy(f.descriptors.data, desc.data_ptr<float>(), sizeof(float) * n * 64);
-      return f;
+      // Size: one cell of the 1/8 descriptor map.
+      return ToClassicalFeatures(k.points, k.descriptors, 64, 8.0, left.cols, left.rows);
     });
   }
 

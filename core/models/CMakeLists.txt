@@ -36,6 +36,8 @@ if(NOCTUA_WITH_TORCH)
     pretrained_weights.cc
     xfeat.cc
     disk.cc
+    deform_conv.cc
+    aliked.cc
     lightglue.cc)
   target_link_libraries(noctua_models
     PUBLIC noctua_models_base noctua_geometry_torch noctua_geometry noctua_util

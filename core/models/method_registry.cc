@@ -46,6 +46,8 @@ std::vector<MethodInfo> BuildTable() {
                IT::kNone, FS::kXFeat, false, false, 0, {none, none}});
   t.push_back({Method::kDiskLightGlue, "disk-lightglue", "DISK + LightGlue (pretrained)",
                IT::kNone, FS::kDisk, false, false, 0, {none, none}});
+  t.push_back({Method::kAlikedLightGlue, "aliked-lightglue", "ALIKED + LightGlue (pretrained)",
+               IT::kNone, FS::kAliked, false, false, 0, {none, none}});
   return t;
 }
 

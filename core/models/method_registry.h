@@ -15,6 +15,8 @@
 //   xfeat-lighterglue      the same keypoints matched by the pretrained LighterGlue (extra row)
 //   disk-lightglue         pretrained DISK matched by the pretrained LightGlue for DISK (PyPI
 //                          weights) + stereo + RANSAC (extra row)
+//   aliked-lightglue       pretrained ALIKED matched by the pretrained LightGlue for ALIKED
+//                          (PyPI weights) + stereo + RANSAC (extra row)
 // Thread-safety: immutable tables; all functions are pure.
 #ifndef NOCTUA_CORE_MODELS_METHOD_REGISTRY_H_
 #define NOCTUA_CORE_MODELS_METHOD_REGISTRY_H_
@@ -42,12 +44,13 @@ enum class Method {
   kXFeat,
   kXFeatLighterGlue,
   kDiskLightGlue,
+  kAlikedLightGlue,
 };
 
 // The image transform in front of the features.
 enum class ImageTransform { kNone, kTransNet, kSumLog, kSumLogE, kMlpE };
 // Where keypoints and descriptors come from.
-enum class FeatureSource { kFeatNet, kSurf, kSift, kOrb, kXFeat, kDisk };
+enum class FeatureSource { kFeatNet, kSurf, kSift, kOrb, kXFeat, kDisk, kAliked };
 
 // Which losses a training stage sums (weights in the "train" config section).
 struct LossSet {

@@ -199,5 +199,74 @@ TEST(DiskLightGlueLocalizerTest, NamesBothWeightFilesAndRefusesBadOptions) {
   EXPECT_EQ(CreateLocalizer(spec, config).status().code(), StatusCode::kInvalidArgument);
 }
 
+// ALIKED's keypoints are sub-pixel, like SIFT's: the stereo pipeline reads the disparity at the
+// nearest pixel. Its LightGlue matches them. Measured (2026-12-24): see the printout; the
+// bound is the DISK row's, half of the pairs by day and at night, and better than SIFT at
+// night.
+TEST(AlikedLightGlueLocalizerTest, LocalizesRenderedDayAndNightPairs) {
+  for (const double hour : {12.5, 22.0}) {
+    SCOPED_TRACE(hour);
+    const testing::TinyDataset& tiny = GetTinyDataset(World(hour));
+    const Tally aliked = Evaluate("aliked-lightglue", tiny);
+    const Tally sift = Evaluate("sift", tiny);
+    std::printf("repeats at %.1f h: aliked-lightglue %d / %d within 0.25 m and 2 deg (%d "
+                "localized); sift %d / %d (%d)\n",
+                hour, aliked.within, aliked.pairs, aliked.localized, sift.within, sift.pairs,
+                sift.localized);
+    ASSERT_GT(aliked.pairs, 0);
+    EXPECT_GE(2 * aliked.within, aliked.pairs);
+    if (hour > 20) {
+      EXPECT_GT(aliked.within, sift.within);
+    }
+  }
+}
+
+TEST(AlikedLightGlueLocalizerTest, NamesBothWeightFilesAndRefusesBadOptions) {
+  const testing::TinyDataset& tiny = GetTinyDataset(World(12.5));
+  LocalizerSpec spec;
+  spec.method = "aliked-lightglue";
+  StatusOr<std::unique_ptr<Localizer>> a = CreateLocalizer(spec, tiny.config);
+  ASSERT_TRUE(a.ok()) << a.status();
+  EXPECT_EQ((*a)->method(), "aliked-lightglue");
+  // aliked-lightglue@<ALIKED's digest>+<LightGlue's>
+  EXPECT_EQ((*a)->model_version().rfind("aliked-lightglue@", 0), 0u) << (*a)->model_version();
+  EXPECT_EQ((*a)->model_version().size(), 17u + 12u + 1u + 12u) << (*a)->model_version();
+
+  for (const bool glue : {false, true}) {
+    NoctuaConfig config = tiny.config;
+    (glue ? config.features.aliked_lightglue.weights : config.features.aliked.weights) =
+        ::testing::TempDir() + "/missing/weights.ntf";
+    StatusOr<std::unique_ptr<Localizer>> missing = CreateLocalizer(spec, config);
+    ASSERT_EQ(missing.status().code(), StatusCode::kNotFound) << missing.status();
+    EXPECT_NE(missing.status().message().find("tools/fetch_lightglue.sh"), std::string::npos)
+        << missing.status();
+  }
+  NoctuaConfig config = tiny.config;
+  // XFeat's LighterGlue reads 64-d descriptors, not ALIKED's 128.
+  config.features.aliked_lightglue.weights = DefaultLighterGlueWeightsPath();
+  StatusOr<std::unique_ptr<Localizer>> wrong = CreateLocalizer(spec, config);
+  ASSERT_EQ(wrong.status().code(), StatusCode::kInvalidArgument) << wrong.status();
+  EXPECT_NE(wrong.status().message().find("128"), std::string::npos) << wrong.status();
+  struct Bad {
+    const char* field;
+    void (*set)(NoctuaConfig&);
+  };
+  for (const Bad& bad :
+       {Bad{"aliked.nms_radius", [](NoctuaConfig& c) { c.features.aliked.nms_radius = 0; }},
+        Bad{"aliked.detection_threshold",
+            [](NoctuaConfig& c) { c.features.aliked.detection_threshold = 0; }},
+        Bad{"aliked.max_keypoints", [](NoctuaConfig& c) { c.features.aliked.max_keypoints = 0; }},
+        Bad{"aliked.min_long_side",
+            [](NoctuaConfig& c) { c.features.aliked.min_long_side = -1; }},
+        Bad{"aliked_lightglue.filter_threshold",
+            [](NoctuaConfig& c) { c.features.aliked_lightglue.filter_threshold = -0.5; }}}) {
+    config = tiny.config;
+    bad.set(config);
+    const Status status = CreateLocalizer(spec, config).status();
+    EXPECT_EQ(status.code(), StatusCode::kInvalidArgument) << bad.field;
+    EXPECT_NE(status.message().find(bad.field), std::string::npos) << status;
+  }
+}
+
 }  // namespace
 }  // namespace noctua

@@ -11,7 +11,8 @@ namespace {
 TEST(MethodRegistryTest, EveryNameOfTheIssueParsesAndRoundTrips) {
   const char* names[] = {"featnet", "transnet", "transnet-after-featnet", "joint", "surf",
                          "transnet-surf", "sumlog", "sumlog-e", "mlp-e", "sift", "orb",
-                         "xfeat", "xfeat-lighterglue", "disk-lightglue"};
+                         "xfeat", "xfeat-lighterglue", "disk-lightglue",
+                         "aliked-lightglue"};
   std::set<Method> seen;
   for (const char* n : names) {
     StatusOr<Method> m = ParseMethod(n);
@@ -20,8 +21,8 @@ TEST(MethodRegistryTest, EveryNameOfTheIssueParsesAndRoundTrips) {
     EXPECT_EQ(GetMethodInfo(*m).method, *m);
     seen.insert(*m);
   }
-  EXPECT_EQ(seen.size(), 14u);
-  EXPECT_EQ(AllMethods().size(), 14u);
+  EXPECT_EQ(seen.size(), 15u);
+  EXPECT_EQ(AllMethods().size(), 15u);
 }
 
 TEST(MethodRegistryTest, UnknownNameListsTheValidOnes) {
@@ -40,7 +41,7 @@ TEST(MethodRegistryTest, ListsParseWithSpacesAndRejectDuplicatesAndEmpties) {
   EXPECT_FALSE(ParseMethodList("").ok());
   StatusOr<std::vector<Method>> all = ParseMethodList("all");
   ASSERT_TRUE(all.ok());
-  EXPECT_EQ(all->size(), 14u);
+  EXPECT_EQ(all->size(), 15u);
 }
 
 TEST(MethodRegistryTest, NetworksAndLossesMatchTable1) {
@@ -83,7 +84,8 @@ TEST(MethodRegistryTest, NetworksAndLossesMatchTable1) {
     EXPECT_TRUE(c.stages[0].losses.pose && c.stages[0].losses.keypoint) << c.name;
   }
   for (Method m : {Method::kSurf, Method::kSift, Method::kOrb, Method::kXFeat,
-                   Method::kXFeatLighterGlue, Method::kDiskLightGlue}) {
+                   Method::kXFeatLighterGlue, Method::kDiskLightGlue,
+                   Method::kAlikedLightGlue}) {
     EXPECT_FALSE(GetMethodInfo(m).trained());
     EXPECT_FALSE(GetMethodInfo(m).uses_featnet());
   }

@@ -27,14 +27,16 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from identity_baseline import test_motions  # noqa: E402
 
 ORDER = ["transnet", "featnet", "transnet-after-featnet", "joint", "surf", "transnet-surf",
-         "sumlog", "sumlog-e", "mlp-e", "sift", "orb", "xfeat", "xfeat-lighterglue", "disk-lightglue"]
+         "sumlog", "sumlog-e", "mlp-e", "sift", "orb", "xfeat", "xfeat-lighterglue", "disk-lightglue",
+         "aliked-lightglue"]
 ROW = {"transnet": "TransNet", "featnet": "FeatNet",
        "transnet-after-featnet": "TransNet <- FeatNet", "joint": "TransNet + FeatNet",
        "surf": "SURF", "transnet-surf": "TransNet + SURF", "sumlog": "SumLog",
        "sumlog-e": "SumLog-E", "mlp-e": "MLP-E", "sift": "SIFT (extra)", "orb": "ORB (extra)",
        "xfeat": "XFeat, pretrained (extra)",
        "xfeat-lighterglue": "XFeat + LighterGlue, pretrained (extra)",
-       "disk-lightglue": "DISK + LightGlue, pretrained (extra)"}
+       "disk-lightglue": "DISK + LightGlue, pretrained (extra)",
+       "aliked-lightglue": "ALIKED + LightGlue, pretrained (extra)"}
 DARKNESS = ["day", "dusk", "night", "deep night"]
 WORLDS = {"A": "world A (held-out runs of the training world)",
           "B": "world B (never trained on: generalization)"}
@@ -211,7 +213,8 @@ def cdf_pictures(results, evals, plt):
             trans = sorted(math.hypot(p["dx_m"], p["dy_m"]) for p in pairs if p["localized"])
             yaw = sorted(abs(p["dtheta_deg"]) for p in pairs if p["localized"])
             style = "--" if m in ("surf", "sift", "orb", "xfeat", "xfeat-lighterglue",
-                                  "disk-lightglue", "transnet-surf") else "-"
+                                  "disk-lightglue", "aliked-lightglue",
+                                  "transnet-surf") else "-"
             for ax, vals in ((axes[0], trans), (axes[1], yaw)):
                 xs = [0.0] + vals
                 ys = [0.0] + [(i + 1) / n for i in range(len(vals))]

@@ -222,7 +222,12 @@ if [ -f "$weights_dir/disk.ntf" ] && [ -f "$weights_dir/disk_lightglue.ntf" ]; t
 else
   log "disk-lightglue: no disk.ntf and disk_lightglue.ntf in $weights_dir (tools/fetch_lightglue.sh)"
 fi
-pretrained=(xfeat xfeat-lighterglue disk-lightglue)
+if [ -f "$weights_dir/aliked.ntf" ] && [ -f "$weights_dir/aliked_lightglue.ntf" ]; then
+  classical+=(aliked-lightglue)
+else
+  log "aliked-lightglue: no aliked.ntf and aliked_lightglue.ntf in $weights_dir (tools/fetch_lightglue.sh)"
+fi
+pretrained=(xfeat xfeat-lighterglue disk-lightglue aliked-lightglue)
 evaluate() {  # evaluate WORLD METHOD
   local wd="$1" m="$2" j="$out/eval/$1-$2.json" args=()
   wanted "$m" || return 0
