@@ -23,4 +23,5 @@ endif()
 
 # `noctua job submit|status|list|watch|cancel`: the coordinator's Jobs service (issue 5).
 target_sources(noctua PRIVATE job_command.cc)
-target_link_libraries(noctua PRIVATE noctua_rpc noctua_proto noctua_proto_convert)
+target_link_libraries(noctua PRIVATE noctua_rpc noctua_proto noctua_proto_convert
+                                     nlohmann_json::nlohmann_json)

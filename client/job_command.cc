@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -11,7 +12,9 @@
 #include <fmt/format.h>
 #include <google/protobuf/util/json_util.h>
 #include <grpcpp/grpcpp.h>
+#include <nlohmann/json.hpp>
 
+#include "core/models/method_registry.h"
 #include "core/util/files.h"
 #include "core/util/json_fields.h"
 #include "noctua/v1/jobs.grpc.pb.h"
@@ -33,7 +36,7 @@ struct SubmitFlags {
   std::string spec_file;
   std::string name, model = "joint", data, checkpoint_dir, model_options;
   int64_t samples = 0;
-  int min_workers = 1, max_workers = 0, micro_batch = 0, checkpoint_every = 0;
+  int min_workers = 1, max_workers = 0, micro_batch = 0, checkpoint_every = 0, stages = 0;
   double heartbeat_timeout = 0, rendezvous_grace = 0, collective_timeout = 0, max_wait = 0;
   bool watch = false;
 };
@@ -125,6 +128,9 @@ std::string ProgressLine(const v1::JobStatus& st) {
   std::string line = fmt::format("{} {:3.0f}%  epoch {}/{}  step {}/{}", bar, 100 * frac,
                                  std::min(st.epoch() + 1, std::max<int64_t>(epochs, 1)), epochs,
                                  st.global_step(), st.total_steps());
+  if (st.spec().num_stages() > 1) {
+    line += fmt::format("  stage {}/{}", st.stage() + 1, st.spec().num_stages());
+  }
   if (!st.losses().empty()) line += "  " + Losses(st);
   if (st.pairs_per_second() > 0) line += fmt::format("  {:.0f} pairs/s", st.pairs_per_second());
   if (!Terminal(st.state())) line += "  ETA " + Duration(st.eta_seconds());
@@ -166,6 +172,24 @@ void PrintStatus(const v1::JobStatus& st) {
 
 int Fail(const char* what, const Status& s) { return ReportFatal(what, s); }
 
+// A learned method's job runs all its stages (transnet-after-featnet: FeatNet, then TransNet
+// in front of it) unless its model options start it at a given stage; anything else has one.
+StatusOr<int> DefaultStages(const v1::JobSpec& spec) {
+  StatusOr<Method> method = ParseMethod(spec.model());
+  if (!method.ok()) return 1;  // toy-regression, or a model the workers know and we do not
+  const MethodInfo& info = GetMethodInfo(*method);
+  if (info.num_stages <= 1 || spec.model_options().empty()) return std::max(1, info.num_stages);
+  const nlohmann::json options = nlohmann::json::parse(spec.model_options(), nullptr,
+                                                       /*allow_exceptions=*/false);
+  if (!options.is_object()) {
+    return InvalidArgumentError("--model-options: not a JSON object");
+  }
+  for (const char* key : {"stage", "init_checkpoint", "pretrained_featnet"}) {
+    if (options.contains(key)) return 1;  // one stage, started where the options say
+  }
+  return info.num_stages;
+}
+
 StatusOr<v1::JobSpec> BuildSpec(const CommonFlags& common, const NoctuaConfig& config,
                                 const SubmitFlags& f, const CLI::App* cmd) {
   v1::JobSpec spec;
@@ -192,6 +216,12 @@ StatusOr<v1::JobSpec> BuildSpec(const CommonFlags& common, const NoctuaConfig& c
   if (given("--rendezvous-grace")) spec.set_rendezvous_grace_s(f.rendezvous_grace);
   if (given("--collective-timeout")) spec.set_collective_timeout_s(f.collective_timeout);
   if (given("--max-wait")) spec.set_max_wait_s(f.max_wait);
+  if (given("--stages")) {
+    spec.set_num_stages(f.stages);
+  } else if (spec.num_stages() == 0) {
+    NOCTUA_ASSIGN_OR_RETURN(const int stages, DefaultStages(spec));
+    spec.set_num_stages(stages);
+  }
   // The job's config: the effective tree of --config/--set, unless the spec file has one and
   // neither flag was given.
   if (spec.config_json().empty() || !common.config_path.empty() || !common.overrides.empty()) {
@@ -291,6 +321,10 @@ void AddJobCommand(CLI::App* app, const CommonFlags* common, std::function<int()
   submit->add_option("--model", sf.model,
                      "Worker model: a learned method (joint, featnet, ...) or toy-regression")->capture_default_str();
   submit->add_option("--model-options", sf.model_options, "Model options as a JSON object");
+  submit->add_option("--stages", sf.stages,
+                     "Stages the job runs one after another (0: the method's own count, or 1 "
+                     "when --model-options names a stage, init_checkpoint or "
+                     "pretrained_featnet)");
   submit->add_option("--data", sf.data, "Dataset path on storage every worker reads");
   submit->add_option("--samples", sf.samples, "Training pairs in the dataset (ids 0..N-1)");
   submit->add_option("--checkpoint-dir", sf.checkpoint_dir,

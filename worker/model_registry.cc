@@ -1,5 +1,7 @@
 #include "worker/model_registry.h"
 
+#include <fmt/format.h>
+
 #include "core/util/json_fields.h"
 #include "worker/toy_regression.h"
 
@@ -27,6 +29,10 @@ std::vector<std::string> ModelRegistry::names() const {
 }
 
 StatusOr<std::unique_ptr<DataParallelModel>> MakeToyRegressionModel(const ModelContext& context) {
+  if (context.num_stages > 1) {
+    return InvalidArgumentError(fmt::format(
+        "spec.num_stages: toy-regression has one stage (got {})", context.num_stages));
+  }
   ToyRegressionOptions options;
   if (!context.model_options.empty()) {
     NOCTUA_RETURN_IF_ERROR(ReadJsonFields(context.model_options, "spec.model_options", &options));

@@ -28,6 +28,15 @@ struct ModelContext {
   std::string device = "cpu"; // "cpu", "cuda:0", ...
   int64_t seed = 0;           // config->train.seed
   int rank = 0, world_size = 1;  // of the round being set up (informational)
+  // The job's stages (spec.num_stages) and the one this round trains. A later stage starts
+  // from `stage_init_checkpoint`, the checkpoint the round restores (the previous stage's last
+  // one, or this stage's latest); its epochs count from `stage_first_epoch` (the warm-up of
+  // train.keypoint_only_epochs is each stage's first epochs). A factory without stages
+  // refuses num_stages > 1.
+  int num_stages = 1;
+  int stage = 0;
+  std::string stage_init_checkpoint;
+  int64_t stage_first_epoch = 0;
 };
 
 using ModelFactory =

@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <csignal>
@@ -72,6 +73,24 @@ class ProgressReporter {
 namespace {
 
 using Ms = std::chrono::milliseconds;
+
+// Where a round stands in the job's stages (spec.num_stages, each train.epochs epochs).
+struct StageSpan {
+  int num_stages = 1;
+  int stage = 0;            // the stage the round trains
+  int64_t stage_steps = 0;  // steps of one stage
+  int64_t first_step = 0;   // the stage's first global step
+};
+
+StageSpan SpanOf(const v1::JoinResponse& a, const NoctuaConfig& config) {
+  StageSpan s;
+  s.num_stages = std::max(1, a.spec().num_stages());
+  s.stage_steps = std::max<int64_t>(1, config.train.epochs * a.steps_per_epoch());
+  const int64_t done = a.restore().path().empty() ? 0 : a.restore().global_step();
+  s.stage = static_cast<int>(std::min<int64_t>(done / s.stage_steps, s.num_stages - 1));
+  s.first_step = s.stage * s.stage_steps;
+  return s;
+}
 
 Ms MsOf(double seconds) {
   return std::chrono::duration_cast<Ms>(std::chrono::duration<double>(seconds));
@@ -174,6 +193,10 @@ Status Worker::Run() {
           continue;
         }
         return Status::Ok();
+      case RoundResult::kStageDone:
+        spdlog::info("job {}: a stage ended with round {}; joining the next stage's round",
+                     joined->job_id(), joined->round());
+        continue;
       case RoundResult::kFailed:
         spdlog::warn("round {} abandoned: {}", joined->round(), r.why);
         failed_round = joined->round();
@@ -245,27 +268,42 @@ Status Worker::PrepareModel(const v1::JoinResponse& a, const NoctuaConfig& confi
   ctx.rank = a.rank();
   ctx.world_size = a.world_size();
   const v1::CheckpointRef& restore = a.restore();
+  // The stage this round trains: the one its restore point is in (a stage's last checkpoint
+  // begins the next stage; the coordinator ends every round there).
+  const StageSpan span = SpanOf(a, config);
+  ctx.num_stages = span.num_stages;
+  ctx.stage = span.stage;
+  ctx.stage_first_epoch = span.stage * config.train.epochs;
+  const bool stage_start = span.stage > 0 && restore.global_step() == span.first_step;
+  if (span.stage > 0) ctx.stage_init_checkpoint = restore.path();
   // A fresh model every round, also before loading a checkpoint: what a previous round left
   // (e.g. optimiser state for parameters the checkpoint has none for) must not survive.
   model_.reset();
+  if (!restore.path().empty()) {
+    // A file this worker cannot read at all (missing, no permission) is its own problem: it
+    // cannot take part. A file it reads but finds damaged is the checkpoint's: the
+    // coordinator sets it aside and restores an older one. Checked before the factory,
+    // which reads a later stage's starting point.
+    *failure = RoundResult::kFatal;
+    StatusOr<uint32_t> crc = FileCrc32(restore.path());
+    if (!crc.ok()) return crc.status().WithContext("restore checkpoint");
+    *failure = RoundResult::kBadRestore;
+    if (*crc != restore.crc32()) {
+      return DataLossError(fmt::format("restore checkpoint {}: crc32 {:08x}, committed as {:08x}",
+                                       restore.path(), *crc, restore.crc32()));
+    }
+  }
   StatusOr<std::unique_ptr<DataParallelModel>> m = registry_->Create(ctx);
   if (!m.ok()) {
-    *failure = RoundResult::kUnrunnable;
+    // A later stage's factory read the restore checkpoint: damage there is the checkpoint's.
+    *failure = span.stage > 0 && m.status().code() == StatusCode::kDataLoss
+                   ? RoundResult::kBadRestore
+                   : RoundResult::kUnrunnable;
     return m.status();
   }
   model_ = std::move(*m);
-  if (restore.path().empty()) return Status::Ok();
-  // A file this worker cannot read at all (missing, no permission) is its own problem: it
-  // cannot take part. A file it reads but finds damaged is the checkpoint's: the coordinator
-  // sets it aside and restores an older one.
-  *failure = RoundResult::kFatal;
-  StatusOr<uint32_t> crc = FileCrc32(restore.path());
-  if (!crc.ok()) return crc.status().WithContext("restore checkpoint");
-  *failure = RoundResult::kBadRestore;
-  if (*crc != restore.crc32()) {
-    return DataLossError(fmt::format("restore checkpoint {}: crc32 {:08x}, committed as {:08x}",
-                                     restore.path(), *crc, restore.crc32()));
-  }
+  // A new stage's model took its networks from the checkpoint and starts a fresh optimiser.
+  if (restore.path().empty() || stage_start) return Status::Ok();
   int64_t epoch = 0, step = 0;
   if (Status s = model_->Load(restore.path(), &epoch, &step); !s.ok()) {
     model_.reset();
@@ -344,10 +382,12 @@ Worker::RoundResult Worker::Train(const v1::JoinResponse& a, const v1::WorkerSco
   const at::Device device = params.empty() ? at::Device(at::kCPU) : params.front().device();
 
   const int64_t spe = a.steps_per_epoch();
-  const int64_t total = config.train.epochs * spe;
+  const StageSpan span = SpanOf(a, config);
+  const int64_t total = span.num_stages * span.stage_steps;  // the job's last step
+  const int64_t stage_end = span.first_step + span.stage_steps;
   const bool fresh = a.restore().path().empty();
   TrainingLoopOptions lo;
-  lo.epochs = config.train.epochs;
+  lo.epochs = (span.stage + 1) * config.train.epochs;  // the round ends with its stage
   lo.steps_per_epoch = spe;
   lo.start_epoch = fresh ? 0 : a.restore().epoch();
   lo.start_global_step = fresh ? 0 : a.restore().global_step();
@@ -377,7 +417,9 @@ Worker::RoundResult Worker::Train(const v1::JoinResponse& a, const v1::WorkerSco
                              options_.overlap, abandon, timeout);
   CommitSink::SaveFn commit;
   if (a.rank() == 0) {
-    commit = [&](const CheckpointPoint& at, bool final) -> StatusOr<bool> {
+    commit = [&, total](const CheckpointPoint& at, bool loop_final) -> StatusOr<bool> {
+      // The loop's last step is the job's only in its last stage.
+      const bool final = loop_final && at.global_step == total;
       StatusOr<bool> round_ended =
           SaveAndCommit(a, scope, at.epoch, at.step_in_epoch, at.global_step, final);
       if (!round_ended.ok() && final) {
@@ -414,9 +456,13 @@ Worker::RoundResult Worker::Train(const v1::JoinResponse& a, const v1::WorkerSco
     case End::kFinished:
       break;
   }
-  SaveFinalState(a.rank());
+  const bool stage_done = r.global_step == stage_end && stage_end < total;
+  if (!stage_done) SaveFinalState(a.rank());
   if (a.rank() == 0 && r.global_step == total) {
     return {RoundResult::kDone, "", Status::Ok()};  // the final commit ended the job
+  }
+  if (a.rank() == 0 && stage_done) {  // its commit ended the round for the next stage
+    return {RoundResult::kStageDone, "", Status::Ok()};
   }
   // Every step is done; rank 0 commits the final checkpoint and the job succeeds.
   while (true) {
@@ -430,6 +476,7 @@ Worker::RoundResult Worker::Train(const v1::JoinResponse& a, const v1::WorkerSco
       return {RoundResult::kDone, "", Status::Ok()};
     }
     if (!resp.ok() && resp.status().code() == StatusCode::kAborted) {
+      if (stage_done) return {RoundResult::kStageDone, "", Status::Ok()};
       return {RoundResult::kFailed, Abandon() ? heartbeat_.AbandonReason() : resp.status().ToString(),
               resp.status()};
     }

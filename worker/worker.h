@@ -62,7 +62,9 @@ class Worker {
   struct RoundResult {
     // kBadRestore: the round's restore checkpoint is not intact; the coordinator is told so
     // with the next Join and restores an older one.
-    enum Kind { kDone, kFailed, kStopped, kUnrunnable, kFatal, kBadRestore } kind;
+    // kStageDone: the round trained its stage to the end and the coordinator ended it there;
+    // the next stage's round follows.
+    enum Kind { kDone, kStageDone, kFailed, kStopped, kUnrunnable, kFatal, kBadRestore } kind;
     std::string why;
     Status status;
   };

@@ -44,9 +44,10 @@ class StagePairTrainingModel final : public PairTrainingModel {
  public:
   StagePairTrainingModel(Method method, int stage, NoctuaConfig config, ModelBundle bundle,
                          std::unique_ptr<PairLoader> reader, std::string manifest_hash,
-                         int64_t num_samples, std::string note)
+                         int64_t num_samples, std::string note, int64_t first_epoch)
       : method_(method),
         stage_(stage),
+        first_epoch_(first_epoch),
         config_(std::move(config)),
         bundle_(std::move(bundle)),
         reader_(std::move(reader)),
@@ -83,7 +84,7 @@ class StagePairTrainingModel final : public PairTrainingModel {
   std::vector<std::string> LossNames() const override { return loss_names_; }
 
   Status BeginEpoch(int64_t epoch) override {
-    pose_enabled_ = epoch >= config_.train.keypoint_only_epochs;
+    pose_enabled_ = epoch - first_epoch_ >= config_.train.keypoint_only_epochs;
     return Status::Ok();
   }
 
@@ -172,6 +173,7 @@ class StagePairTrainingModel final : public PairTrainingModel {
 
   const Method method_;
   const int stage_;
+  const int64_t first_epoch_;  // of this stage
   const NoctuaConfig config_;
   ModelBundle bundle_;
   std::unique_ptr<PairLoader> reader_;
@@ -246,6 +248,9 @@ StatusOr<std::unique_ptr<PairTrainingModel>> CreatePairTrainingModel(
         "checkpoint",
         opt.stage, info.name));
   }
+  if (opt.first_epoch < 0) {
+    return InvalidArgumentError(fmt::format("first_epoch: {} is negative", opt.first_epoch));
+  }
   NoctuaConfig config = config_in;
   config.data.loader.workers = 0;  // random access on the worker's thread
   NOCTUA_RETURN_IF_ERROR(config.Validate());
@@ -280,7 +285,8 @@ StatusOr<std::unique_ptr<PairTrainingModel>> CreatePairTrainingModel(
   }
   auto model = std::make_unique<StagePairTrainingModel>(
       method, opt.stage, std::move(config), std::move(bundle), std::move(reader),
-      Sha256Hex(manifest_text), train_pairs - opt.holdout_last, opt.checkpoint_note);
+      Sha256Hex(manifest_text), train_pairs - opt.holdout_last, opt.checkpoint_note,
+      opt.first_epoch);
   NOCTUA_RETURN_IF_ERROR(model->Init());
   return std::unique_ptr<PairTrainingModel>(std::move(model));
 }

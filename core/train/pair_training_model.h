@@ -36,6 +36,10 @@ struct PairTrainingModelOptions {
   std::string pretrained_featnet;  // a featnet checkpoint (transnet and colourspace rows)
   std::string init_checkpoint;     // start the networks from this checkpoint (e.g. stage 0)
   int stage = 0;                   // which stage of the method this job trains
+  // The epoch this stage's training starts at: a cluster job's later stage continues the
+  // job's epoch count, and its keypoint-only warm-up (train.keypoint_only_epochs) is the
+  // stage's first epochs, as in `noctua train --local`, whose stages each count from 0.
+  int64_t first_epoch = 0;
   std::string device = "cpu";
   int64_t seed = 0;                // network initialisation (the same on every rank)
   // Pairs at the end of the train split that are not trained on (the local harness's

@@ -111,11 +111,18 @@ StatusOr<v1::JobSpec> ValidateJobSpec(const v1::JobSpec& in, JobPlan* plan) {
   if (s.max_rounds() == 0) s.set_max_rounds(100);
   if (s.keep_checkpoints() < 0) return Bad("keep_checkpoints", "must be >= 0");
   if (s.keep_checkpoints() == 0) s.set_keep_checkpoints(2);
+  if (s.num_stages() < 0 || s.num_stages() > L::kNumStages) {
+    return Bad("num_stages", fmt::format("must be in [0, {}] (got {})", L::kNumStages,
+                                         s.num_stages()));
+  }
+  if (s.num_stages() == 0) s.set_num_stages(1);
 
   plan->schedule.num_samples = s.num_samples();
   plan->schedule.global_batch = config->train.batch_size;
-  plan->schedule.epochs = config->train.epochs;
+  plan->schedule.epochs = s.num_stages() * config->train.epochs;
   plan->seed = config->train.seed;
+  plan->num_stages = s.num_stages();
+  plan->epochs_per_stage = config->train.epochs;
   return s;
 }
 

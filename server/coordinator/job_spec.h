@@ -13,10 +13,25 @@
 
 namespace noctua {
 
-// What the coordinator derives from a spec's config: the step schedule and the seed.
+// What the coordinator derives from a spec's config: the step schedule (every stage's epochs
+// one after another), the seed and the stages.
 struct JobPlan {
-  TrainSchedule schedule;
+  TrainSchedule schedule;  // num_stages * epochs_per_stage epochs
   int64_t seed = 0;
+  int num_stages = 1;
+  int64_t epochs_per_stage = 1;  // train.epochs
+
+  int64_t stage_steps() const { return epochs_per_stage * schedule.steps_per_epoch(); }
+  // The stage that global step `global_step` (steps taken) is in: 0 .. num_stages - 1.
+  int StageOf(int64_t global_step) const {
+    const int64_t s = global_step / stage_steps();
+    return static_cast<int>(s < num_stages ? s : num_stages - 1);
+  }
+  // Stages finished once `global_step` steps are taken (the last counts once the job is done).
+  int StagesDone(int64_t global_step) const {
+    const int64_t s = global_step / stage_steps();
+    return static_cast<int>(s < num_stages ? s : num_stages);
+  }
 };
 
 // Upper bounds of a spec's variable-length fields. The spec is journaled before the job
@@ -33,6 +48,7 @@ struct JobSpecLimits {
   // (78 MB) and would be built under the coordinator's lock. Larger epochs need assignments
   // sent in pages or as (seed, range), which the protocol does not have yet.
   static constexpr int64_t kNumSamples = 4'000'000;
+  static constexpr int kNumStages = 8;
 };
 
 // Returns the effective spec (zeros replaced by the documented defaults) and its plan.

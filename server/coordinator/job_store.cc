@@ -260,6 +260,7 @@ v1::JobStatus JobStore::StatusOf(const Job& job) const {
   st.set_global_step(job.global_step);
   st.set_steps_per_epoch(job.plan.schedule.steps_per_epoch());
   st.set_total_steps(job.plan.schedule.total_steps());
+  st.set_stage(job.plan.StageOf(job.global_step));
   for (const auto& [k, v] : job.losses) (*st.mutable_losses())[k] = v;
   double rate = 0;
   if (job.rate_window.size() >= 2) {
@@ -414,7 +415,10 @@ void JobStore::MaybeFormRound(Job* job) {
     }
   }
   if (!form) return;
-  if (job->rounds_started >= job->spec.max_rounds()) {
+  // The rounds that begin a stage are the plan's, not failures: max_rounds counts the others.
+  const int stages_done =
+      job->committed.empty() ? 0 : job->plan.StagesDone(job->committed.back().global_step());
+  if (job->rounds_started >= job->spec.max_rounds() + stages_done) {
     (void)FailJob(job, fmt::format("would need more than max_rounds ({}) rounds",
                                    job->spec.max_rounds()));
     return;
@@ -543,7 +547,8 @@ const std::vector<int64_t>& JobStore::Permutation(Job* job, int64_t epoch) {
   if (it != job->permutations.end()) return it->second;
   while (job->permutations.size() >= 2) job->permutations.erase(job->permutations.begin());
   return job->permutations[epoch] =
-             EpochPermutation(job->plan.schedule.num_samples, job->plan.seed, epoch);
+             EpochPermutation(job->plan.schedule.num_samples, job->plan.seed,
+                              epoch % job->plan.epochs_per_stage);
 }
 
 // ---- Jobs service -------------------------------------------------------------------------
@@ -930,6 +935,18 @@ StatusOr<v1::CommitCheckpointResponse> JobStore::Commit(const v1::CommitCheckpoi
            fmt::format("checkpoint at step {} (epoch {}) committed", ref.global_step(), ref.epoch()));
   if (req.final()) {
     NOCTUA_RETURN_IF_ERROR(SetTerminal(job, v1::JOB_SUCCEEDED, ""));
+    return resp;
+  }
+  // A stage's last checkpoint ends the round: the next stage builds other networks from it
+  // (a fresh optimiser), which every member must start together.
+  if (ref.global_step() % job->plan.stage_steps() == 0) {
+    const int done = job->plan.StagesDone(ref.global_step());
+    EndRound(job,
+             fmt::format("stage {} of {} done at step {}; stage {} starts from its checkpoint",
+                         done, job->plan.num_stages, ref.global_step(), done + 1),
+             "");
+    resp.set_round_ended(true);
+    MaybeFormRound(job);
     return resp;
   }
   int waiting = 0;

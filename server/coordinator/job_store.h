@@ -181,6 +181,8 @@ class JobStore {
   // OK when `key` is the member key Join gave `w`; PERMISSION_DENIED otherwise.
   static Status CheckKey(const Worker& w, const std::string& key);
   void FillAssigned(const Job& job, const Worker& w, v1::JoinResponse* out) const;
+  // Epoch `epoch`'s sample order: that of epoch (epoch mod train.epochs), so every stage
+  // trains its epochs in the order of the first stage's (as `noctua train --local` does).
   const std::vector<int64_t>& Permutation(Job* job, int64_t epoch);
   std::string NewWorkerId();
   void ForgetWorker(const std::string& id);

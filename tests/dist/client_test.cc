@@ -51,5 +51,38 @@ TEST(ClientTest, JobCommandsTokenAndValidation) {
   EXPECT_EQ(cluster.worker("w0")->Wait(30), 0);
 }
 
+// A two-stage method's job runs both stages unless its options start it at one (issue 18):
+// the client sets spec.num_stages from the method, and --stages overrides it.
+TEST(ClientTest, SubmitSetsTheMethodsStages) {
+  Cluster cluster("client-stages");
+  cluster.StartCoordinator();
+  const std::string conn = "job --coordinator " + cluster.address() + " --token-file " +
+                           cluster.token_file();
+  const std::string submit = conn + " submit --model transnet-after-featnet --samples 100 " +
+                             "--data /data --checkpoint-dir " + cluster.dir() + "/ck";
+  struct Case {
+    std::string extra;
+    const char* shows;  // in `noctua job status`
+  };
+  for (const Case& c :
+       {Case{"", "stage 1/2"},
+        Case{" --model-options '{\"stage\": 1, \"pretrained_featnet\": \"/f.ckpt\"}'", ""},
+        Case{" --stages 1", ""}}) {
+    SCOPED_TRACE(c.extra);
+    std::string out;
+    ASSERT_EQ(cluster.RunClient(submit + c.extra, &out), 0) << out;
+    const std::string id = out.substr(0, out.find('\n'));
+    ASSERT_EQ(cluster.RunClient(conn + " status " + id, &out), 0) << out;
+    if (*c.shows != 0) {
+      EXPECT_NE(out.find(c.shows), std::string::npos) << out;
+    } else {
+      EXPECT_EQ(out.find("stage "), std::string::npos) << out;  // one stage: none shown
+    }
+  }
+  std::string out;
+  EXPECT_EQ(cluster.RunClient(submit + " --stages 9", &out), 2) << out;
+  EXPECT_NE(out.find("spec.num_stages"), std::string::npos) << out;
+}
+
 }  // namespace
 }  // namespace noctua

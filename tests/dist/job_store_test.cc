@@ -133,6 +133,8 @@ TEST_F(JobStoreTest, MalformedSpecsNameTheField) {
       // An epoch whose assignment would not fit one reply (20 million pairs: 78 MB).
       {[](v1::JobSpec* s) { s->set_num_samples(20'000'000); }, "spec.num_samples"},
       {[](v1::JobSpec* s) { s->set_model(""); }, "spec.model"},
+      {[](v1::JobSpec* s) { s->set_num_stages(-1); }, "spec.num_stages"},
+      {[](v1::JobSpec* s) { s->set_num_stages(9); }, "spec.num_stages"},
       {[](v1::JobSpec* s) { s->set_model("../x"); }, "spec.model"},
       {[](v1::JobSpec* s) { s->set_checkpoint_dir("relative/dir"); }, "spec.checkpoint_dir"},
       {[](v1::JobSpec* s) { s->set_heartbeat_timeout_s(-1); }, "spec.heartbeat_timeout_s"},
@@ -404,6 +406,70 @@ TEST_F(JobStoreTest, WaitingWorkersJoinAtTheNextCheckpoint) {
   EXPECT_EQ(a.round(), 2);
   EXPECT_EQ(a.world_size(), 2);
   EXPECT_EQ(a.restore().global_step(), 2);
+}
+
+// A job of two stages (issue 18): one schedule of both stages' epochs, the round ended by
+// the first stage's last commit (not a failure: max_rounds 1 still lets the second stage's
+// round start), the next round restoring that checkpoint, and the second stage's epochs in
+// the first stage's sample order (what `noctua train --local` trains each stage on).
+TEST_F(JobStoreTest, AStageEndsItsRoundAndTheNextStageTrainsTheSameOrderFromItsCheckpoint) {
+  v1::JobSpec spec = Spec(2, 2, /*samples=*/37, /*batch=*/8, /*epochs=*/2);
+  spec.set_num_stages(2);
+  spec.set_max_rounds(1);
+  const std::string job = Submit(spec);
+  Join("a");
+  ASSERT_EQ(Join("b").world_size(), 2);
+  StatusOr<v1::JobStatus> st = store_->Get(job);
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->spec().num_stages(), 2);
+  EXPECT_EQ(st->total_steps(), 2 * 2 * 5);  // 2 stages of 2 epochs of 5 steps
+  EXPECT_EQ(st->stage(), 0);
+  // Every rank's sample ids of each step of an epoch, in round `round`.
+  auto ids_of = [&](int64_t round, int64_t epoch) {
+    std::vector<std::vector<int64_t>> out;
+    for (const char* w : {"a", "b"}) {
+      v1::GetAssignmentRequest req;
+      *req.mutable_scope() = Scope(job, w, round);
+      req.set_epoch(epoch);
+      auto asg = store_->GetAssignment(req);
+      EXPECT_TRUE(asg.ok()) << asg.status();
+      if (!asg.ok()) continue;
+      for (const auto& step : asg->steps()) {
+        out.emplace_back(step.sample_ids().begin(), step.sample_ids().end());
+      }
+    }
+    return out;
+  };
+  const auto epoch0 = ids_of(1, 0), epoch1 = ids_of(1, 1);
+  ASSERT_EQ(epoch0.size(), 10u);
+  EXPECT_NE(epoch0, epoch1);
+  auto mid = CommitAt(job, "a", 1, 1, 0, 5);
+  ASSERT_TRUE(mid.ok()) << mid.status();
+  EXPECT_FALSE(mid->round_ended());
+  // The stage's end is not the job's: marking it final is refused.
+  EXPECT_EQ(CommitAt(job, "a", 1, 2, 0, 10, /*final=*/true).status().code(),
+            StatusCode::kInvalidArgument);
+  auto end = CommitAt(job, "a", 1, 2, 0, 10);
+  ASSERT_TRUE(end.ok()) << end.status();
+  EXPECT_TRUE(end->round_ended());
+  EXPECT_EQ(Beat(job, "b", 1).status().code(), StatusCode::kAborted);  // round 1 is over
+  st = store_->Get(job);
+  EXPECT_EQ(st->stage(), 1);
+  EXPECT_EQ(st->state(), v1::JOB_PENDING);
+
+  Join("a", job);
+  v1::JoinResponse b = Join("b", job);
+  ASSERT_EQ(b.outcome(), v1::JoinResponse::ASSIGNED) << st->message();
+  EXPECT_EQ(b.round(), 2);
+  EXPECT_EQ(b.restore().global_step(), 10);
+  EXPECT_EQ(b.restore().epoch(), 2);
+  EXPECT_EQ(ids_of(2, 2), epoch0);
+  EXPECT_EQ(ids_of(2, 3), epoch1);
+  ASSERT_TRUE(CommitAt(job, "a", 2, 4, 0, 20, /*final=*/true).ok());
+  st = store_->Get(job);
+  EXPECT_EQ(st->state(), v1::JOB_SUCCEEDED);
+  EXPECT_EQ(st->stage(), 1);
+  EXPECT_EQ(st->rounds_started(), 2);
 }
 
 TEST_F(JobStoreTest, RestartResumesFromTheJournal) {

@@ -369,5 +369,90 @@ TEST(OneLoopTest, AJobResumedAtAnotherWorldSizeContinuesTheSameTrajectory) {
   EXPECT_LT(relative, 0.1);
 }
 
+// The networks of transnet-after-featnet as its stage-1 model reads them from the checkpoint
+// at `path`, or as initialised (`path` empty).
+struct BothNetworks {
+  std::vector<at::Tensor> featnet, transnet;
+};
+BothNetworks BothNetworksAt(const NoctuaConfig& config, const std::string& path) {
+  PairTrainingModelOptions o;
+  o.data_dir = testing::GetTinyDataset().root;
+  o.manifest = testing::GetTinyDataset().manifest;
+  o.seed = kSeed;
+  o.stage = path.empty() ? 0 : 1;
+  o.init_checkpoint = path;
+  StatusOr<std::unique_ptr<PairTrainingModel>> m =
+      CreatePairTrainingModel(Method::kTransNetAfterFeatNet, config, o);
+  EXPECT_TRUE(m.ok()) << m.status();
+  BothNetworks out;
+  if (!m.ok()) return out;
+  const ModelBundle& b = (*m)->bundle();
+  for (const at::Tensor& p : b.featnet->parameters()) out.featnet.push_back(p.detach().clone());
+  for (const at::Tensor& p : b.transnet->parameters()) out.transnet.push_back(p.detach().clone());
+  return out;
+}
+
+bool AllEqual(const std::vector<at::Tensor>& a, const std::vector<at::Tensor>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (!at::equal(a[i], b[i])) return false;
+  }
+  return true;
+}
+
+// Issue 18: a two-stage method as one cluster job. transnet-after-featnet's job trains FeatNet
+// alone (stage 1), then TransNet in front of that FeatNet with a fresh optimiser (stage 2), in
+// a round of its own that restores stage 1's last checkpoint; a one-worker job ends with the
+// networks of `noctua train --local` from the same seed, bit for bit. keypoint_only_epochs = 1
+// with one-epoch stages: each stage's first epoch is keypoint-only, as in the local loop; a
+// job that counted the warm-up from its own first epoch would switch the pose loss on in
+// stage 2 and end elsewhere.
+TEST(OneLoopTest, ATwoStageMethodAsOneJobTakesTheStepsOfTrainLocal) {
+  at::set_num_threads(1);
+  const testing::TinyDataset& data = testing::GetTinyDataset();
+  NoctuaConfig config = JobConfig();
+  config.train.batch_size = 8;
+  config.train.keypoint_only_epochs = 1;
+  const int64_t samples = testing::TinyDatasetOptions{}.train_pairs;
+  const TrainSchedule stage{samples, config.train.batch_size, config.train.epochs};
+
+  const std::string dir = ::testing::TempDir() + "/noctua-two-stage";
+  std::filesystem::remove_all(dir);
+  LocalTrainOptions lo;
+  lo.data_dir = data.root;
+  lo.manifest = data.manifest;
+  lo.validation_pairs = 0;
+  lo.out_dir = dir + "/local";
+  StatusOr<std::string> local = TrainLocal(Method::kTransNetAfterFeatNet, config, lo, {});
+  ASSERT_TRUE(local.ok()) << local.status();
+
+  Cluster cluster("two-stage");
+  cluster.StartCoordinator();
+  v1::JobSpec spec = TinyJobSpec("two-stage", "transnet-after-featnet", config, samples, 0, 1, 1,
+                                 cluster.dir() + "/ck", 0);
+  spec.set_num_stages(2);
+  StatusOr<std::string> id = cluster.Submit(spec);
+  ASSERT_TRUE(id.ok()) << id.status();
+  cluster.StartWorker("w0", {"--job", *id});
+  StatusOr<v1::JobStatus> st = cluster.WaitFor(*id, Ended, 400);
+  ASSERT_TRUE(st.ok() && st->state() == v1::JOB_SUCCEEDED)
+      << (st.ok() ? st->message() : st.status().ToString());
+  EXPECT_EQ(cluster.worker("w0")->Wait(60), 0);
+  EXPECT_EQ(st->total_steps(), 2 * stage.total_steps());
+  EXPECT_EQ(st->stage(), 1);
+  EXPECT_EQ(st->rounds_started(), 2);  // one round a stage
+
+  const BothNetworks expected = BothNetworksAt(config, *local);
+  const BothNetworks job = BothNetworksAt(config, cluster.final_state_dir() + "/rank-0.nck");
+  ASSERT_FALSE(expected.featnet.empty());
+  ASSERT_FALSE(expected.transnet.empty());
+  EXPECT_TRUE(AllEqual(job.featnet, expected.featnet)) << "FeatNet (stage 1)";
+  EXPECT_TRUE(AllEqual(job.transnet, expected.transnet)) << "TransNet (stage 2)";
+  // Both stages trained: each network moved from its initialisation.
+  const BothNetworks start = BothNetworksAt(config, "");
+  EXPECT_FALSE(AllEqual(expected.featnet, start.featnet));
+  EXPECT_FALSE(AllEqual(expected.transnet, start.transnet));
+}
+
 }  // namespace
 }  // namespace noctua

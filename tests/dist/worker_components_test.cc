@@ -17,6 +17,7 @@
 #include "server/coordinator/coordinator.h"
 #include "worker/coordinator_client.h"
 #include "worker/grad_reducer.h"
+#include "worker/model_registry.h"
 #include "worker/process_group.h"
 #include "worker/rpc_store.h"
 #include "worker/toy_regression.h"
@@ -59,6 +60,36 @@ std::vector<int64_t> Range(int64_t a, int64_t b) {
   std::vector<int64_t> v;
   for (int64_t i = a; i < b; ++i) v.push_back(i);
   return v;
+}
+
+// A job's stages (spec.num_stages) reach the factory; one that cannot train them refuses the
+// job before reading any data, naming the field: a one-stage method asked for two, a
+// two-stage method whose options also name one stage's start, the toy model.
+TEST(ModelRegistryTest, StagesAModelCannotRunAreRefusedNamingTheField) {
+  const ModelRegistry registry = DefaultModelRegistry();
+  const NoctuaConfig config;
+  struct Case {
+    const char* model;
+    const char* options;
+    const char* field;
+  };
+  for (const Case& c : {Case{"featnet", "", "spec.num_stages: featnet has 1 stage (got 2)"},
+                        Case{"transnet-after-featnet", "{\"stage\": 1}", "spec.model_options"},
+                        Case{"transnet-after-featnet", "{\"pretrained_featnet\": \"/f\"}",
+                             "spec.model_options"},
+                        Case{"toy-regression", "", "spec.num_stages: toy-regression"}}) {
+    SCOPED_TRACE(std::string(c.model) + " " + c.options);
+    ModelContext ctx;
+    ctx.model = c.model;
+    ctx.model_options = c.options;
+    ctx.config = &config;
+    ctx.data_path = "/nonexistent";
+    ctx.num_stages = 2;
+    StatusOr<std::unique_ptr<DataParallelModel>> m = registry.Create(ctx);
+    ASSERT_FALSE(m.ok());
+    EXPECT_EQ(m.status().code(), StatusCode::kInvalidArgument) << m.status();
+    EXPECT_NE(m.status().message().find(c.field), std::string::npos) << m.status();
+  }
 }
 
 TEST(ToyRegressionTest, DataIsDeterministicPerSample) {
