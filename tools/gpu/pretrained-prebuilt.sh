@@ -8,14 +8,15 @@
 # right}.png and calibration.json, as localize_load_bench reads them: a deep-night pair of the
 # 512 x 384 world of docs/results.md).
 #
-#   tools/gpu/pretrained-prebuilt.sh OUT_DIR [SECONDS]
+#   tools/gpu/pretrained-prebuilt.sh OUT_DIR [SECONDS] [ROWS]
 #
+# ROWS: a comma list of the rows to measure (default: every row whose weights are there).
 # OUT_DIR receives one report per row and client count, gpu.txt and summary.txt. The carry
 # limit (64 MiB) holds the archive with one row's weights (ALIKED's: 50 MB). A dry run here:
 #   NOCTUA_RESULTS_DEVICE=cpu NOCTUA_PREBUILT_DIR=build tools/gpu/pretrained-prebuilt.sh /tmp/o 2
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-out="$1"; seconds="${2:-10}"
+out="$1"; seconds="${2:-10}"; rows="${3:-}"
 pre="${NOCTUA_PREBUILT_DIR:-/root/p}" device="${NOCTUA_RESULTS_DEVICE:-cuda:0}"
 mkdir -p "$out"
 . "$root/tools/gpu/prebuilt-env.sh"
@@ -32,6 +33,7 @@ for row in "aliked-lightglue aliked.ntf aliked_lightglue.ntf" \
            "xfeat-lighterglue xfeat.ntf xfeat_lighterglue.ntf"; do
   read -r method net glue <<< "$row"
   [ -f "$NOCTUA_WEIGHTS_DIR/$net" ] && [ -f "$NOCTUA_WEIGHTS_DIR/$glue" ] || continue
+  [ -z "$rows" ] || [[ ",$rows," == *",$method,"* ]] || continue
   for clients in 1 4; do
     report="$out/$method-clients$clients.txt"
     "$pre/bench/localize_load_bench" --pair-dir "$root/.gpu/pair" \
