@@ -2,7 +2,7 @@
 # LocalizePair with the pretrained rows on the GPU, from the prebuilt binaries of
 # tools/gpu/prebuild.sh (issue 20's GPU latency): for each row whose two weight files are
 # carried in .gpu/ (aliked.ntf + aliked_lightglue.ntf, disk.ntf + disk_lightglue.ntf,
-# xfeat.ntf + xfeat_lighterglue.ntf), bench/localize_service/localize_load_bench against
+# xfeat.ntf + xfeat_lighterglue.ntf; each also as X.half.npz, below), bench/localize_service/localize_load_bench against
 # noctua-localizer on the device: 1 and 4 clients, both phases (both frames in every request;
 # the source registered once as a keyframe). The pair is .gpu/pair/ ({source,target}_{left,
 # right}.png and calibration.json, as localize_load_bench reads them: a deep-night pair of the
@@ -12,7 +12,8 @@
 #
 # ROWS: a comma list of the rows to measure (default: every row whose weights are there).
 # OUT_DIR receives one report per row and client count, gpu.txt and summary.txt. The carry
-# limit (64 MiB) holds the archive with one row's weights (ALIKED's: 50 MB). A dry run here:
+# limit (64 MiB with the working tree) holds the archive and one row's weights with its
+# LightGlue halved. A dry run here:
 #   NOCTUA_RESULTS_DEVICE=cpu NOCTUA_PREBUILT_DIR=build tools/gpu/pretrained-prebuilt.sh /tmp/o 2
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
@@ -22,7 +23,22 @@ mkdir -p "$out"
 . "$root/tools/gpu/prebuilt-env.sh"
 prebuilt_unpack || exit 1
 prebuilt_library_path || exit 1
-export NOCTUA_WEIGHTS_DIR="$root/.gpu"
+# The weights, as carried: X.ntf, or X.half.npz (tools/gpu/vgg16_half.py pack: float16, half
+# the size, so that a LightGlue's 48 MB fit the carry beside the archive; restored to float32
+# here, each weight rounded to float16, which leaves the latency as it is).
+export NOCTUA_WEIGHTS_DIR="$pre/weights"
+mkdir -p "$NOCTUA_WEIGHTS_DIR"
+py=python3
+"$py" -c 'import numpy, torch' 2>/dev/null || py=/usr/bin/python3
+for f in aliked.ntf aliked_lightglue.ntf disk.ntf disk_lightglue.ntf xfeat.ntf \
+         xfeat_lighterglue.ntf; do
+  if [ -f "$root/.gpu/$f" ]; then
+    cp "$root/.gpu/$f" "$NOCTUA_WEIGHTS_DIR/$f"
+  elif [ -f "$root/.gpu/${f%.ntf}.half.npz" ]; then
+    "$py" "$root/tools/gpu/vgg16_half.py" unpack "$root/.gpu/${f%.ntf}.half.npz" \
+      "$NOCTUA_WEIGHTS_DIR/$f" >&2 || echo "cannot unpack .gpu/${f%.ntf}.half.npz" >&2
+  fi
+done
 [ -f "$root/.gpu/pair/calibration.json" ] || { echo "no .gpu/pair/ to localize" >&2; exit 1; }
 if [ "$device" != cpu ]; then
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$out/gpu.txt" 2>&1

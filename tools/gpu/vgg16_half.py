@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
-"""Halves the VGG16 weights file for the trip to the GPU machine, and restores it there.
+"""Halves a weights file (VGG16's, a LightGlue's) for the trip to the GPU machine, and
+restores it there.
 
 A device call carries at most 64 MiB, and tools/fetch_vgg16.sh's float32 .ntf alone is 59 MB.
-  pack   IN.ntf OUT.npz   every tensor as float16 in a numpy archive (29 MB)
+  pack   IN.ntf OUT.npz   every float32 tensor as float16 in a numpy archive (VGG16: 29 MB)
   unpack IN.npz OUT.ntf   back to a float32 .ntf for models.vgg.weights
 The round trip rounds each weight to float16 (relative error below 5e-4, far below what a
 training step changes; the loss network's features move by as little). It needs numpy, and
@@ -49,13 +50,14 @@ def main():
     verb, src, dst = sys.argv[1:]
     if verb == "pack":
         tensors = read_ntf(src)
-        np.savez(dst, **{k: v.astype(np.float16) for k, v in tensors.items()})
+        np.savez(dst, **{k: v.astype(np.float16) if v.dtype == np.float32 else v
+                         for k, v in tensors.items()})
     else:
         import torch
 
-        with np.load(src, allow_pickle=False) as z:
-            names = sorted(z.files, key=lambda k: (int(k.split(".")[1]), k))
-            write_ntf(dst, [(k, torch.from_numpy(z[k].astype(np.float32))) for k in names])
+        with np.load(src, allow_pickle=False) as z:  # z.files: the packed file's order
+            write_ntf(dst, [(k, torch.from_numpy(z[k].astype(np.float32) if z[k].dtype ==
+                                                 np.float16 else z[k])) for k in z.files])
     print(f"{verb}: {src} -> {dst}", file=sys.stderr)
 
 
