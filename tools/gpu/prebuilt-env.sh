@@ -46,3 +46,29 @@ prebuilt_vgg() {  # prebuilt_vgg DIR
   fi
   [ -f "$vgg" ] && echo "$vgg"
 }
+
+# The pretrained rows' weights as carried in .gpu/ (each X.ntf, or X.half.npz from
+# tools/gpu/vgg16_half.py pack: float16, half the size, so that a LightGlue's 48 MB fit the
+# carry beside the archive; restored to float32, each weight rounded to float16) copied into
+# DIR, which NOCTUA_WEIGHTS_DIR then names. Returns 1 when none is there.
+prebuilt_weights() {  # prebuilt_weights DIR
+  local dir="$1" py=python3 f found=1
+  mkdir -p "$dir"
+  "$py" -c 'import numpy, torch' 2>/dev/null || py=/usr/bin/python3
+  for f in aliked.ntf aliked_lightglue.ntf disk.ntf disk_lightglue.ntf xfeat.ntf \
+           xfeat_lighterglue.ntf; do
+    if [ -f "$dir/$f" ]; then
+      found=0
+    elif [ -f "$root/.gpu/$f" ]; then
+      cp "$root/.gpu/$f" "$dir/$f" && found=0
+    elif [ -f "$root/.gpu/${f%.ntf}.half.npz" ]; then
+      if "$py" "$root/tools/gpu/vgg16_half.py" unpack "$root/.gpu/${f%.ntf}.half.npz" \
+           "$dir/$f" >&2; then
+        found=0
+      else
+        echo "cannot unpack .gpu/${f%.ntf}.half.npz" >&2
+      fi
+    fi
+  done
+  return "$found"
+}

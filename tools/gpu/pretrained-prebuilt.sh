@@ -23,22 +23,9 @@ mkdir -p "$out"
 . "$root/tools/gpu/prebuilt-env.sh"
 prebuilt_unpack || exit 1
 prebuilt_library_path || exit 1
-# The weights, as carried: X.ntf, or X.half.npz (tools/gpu/vgg16_half.py pack: float16, half
-# the size, so that a LightGlue's 48 MB fit the carry beside the archive; restored to float32
-# here, each weight rounded to float16, which leaves the latency as it is).
+# The weights, as carried (X.ntf or X.half.npz: prebuilt_weights in prebuilt-env.sh).
 export NOCTUA_WEIGHTS_DIR="$pre/weights"
-mkdir -p "$NOCTUA_WEIGHTS_DIR"
-py=python3
-"$py" -c 'import numpy, torch' 2>/dev/null || py=/usr/bin/python3
-for f in aliked.ntf aliked_lightglue.ntf disk.ntf disk_lightglue.ntf xfeat.ntf \
-         xfeat_lighterglue.ntf; do
-  if [ -f "$root/.gpu/$f" ]; then
-    cp "$root/.gpu/$f" "$NOCTUA_WEIGHTS_DIR/$f"
-  elif [ -f "$root/.gpu/${f%.ntf}.half.npz" ]; then
-    "$py" "$root/tools/gpu/vgg16_half.py" unpack "$root/.gpu/${f%.ntf}.half.npz" \
-      "$NOCTUA_WEIGHTS_DIR/$f" >&2 || echo "cannot unpack .gpu/${f%.ntf}.half.npz" >&2
-  fi
-done
+prebuilt_weights "$NOCTUA_WEIGHTS_DIR"
 [ -f "$root/.gpu/pair/calibration.json" ] || { echo "no .gpu/pair/ to localize" >&2; exit 1; }
 if [ "$device" != cpu ]; then
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$out/gpu.txt" 2>&1

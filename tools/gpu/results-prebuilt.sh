@@ -9,8 +9,9 @@
 #   1. unpacks .gpu/prebuilt.tar.xz, the photographs of .gpu/extra.tgz and the ImageNet
 #      VGG16 of .gpu/vgg16_half.npz (tools/gpu/vgg16_half.py pack; once per machine; carry
 #      all three: without the last the networks start from seeded random weights), and uses
-#      .gpu/xfeat.ntf for the pretrained XFeat row and .gpu/xfeat_lighterglue.ntf beside it for
-#      the XFeat + LighterGlue row when they are carried too;
+#      the pretrained rows' weights carried in .gpu/ (xfeat.ntf, xfeat_lighterglue.ntf,
+#      disk.ntf, aliked.ntf and their LightGlues, each also as X.half.npz: prebuilt_weights in
+#      prebuilt-env.sh) for those rows, evaluated on the device beside the classical rows;
 #   2. renders the two worlds of tools/results/run.sh --scale gpu on the CPU cores;
 #   3. trains featnet, joint and transnet-surf (NOCTUA_RESULTS_FIRST) side by side on the GPU,
 #      TRAIN_S seconds each
@@ -67,10 +68,10 @@ budget() {
   prebuilt_library_path || exit 1
   vgg="$(prebuilt_vgg "$res")"
   if [ -n "$vgg" ]; then export NOCTUA_VGG16_WEIGHTS="$vgg"; log "VGG16: ImageNet ($vgg)"; fi
-  # The pretrained XFeat rows (tools/fetch_xfeat.sh; carry .gpu/xfeat.ntf and
-  # .gpu/xfeat_lighterglue.ntf): run.sh evaluates each with the classical rows when its weights
-  # are there.
-  if [ -f "$root/.gpu/xfeat.ntf" ]; then export NOCTUA_WEIGHTS_DIR="$root/.gpu"; fi
+  # The pretrained rows (run.sh evaluates each with the classical rows when its weights are
+  # there). The carry limit rarely holds them beside the archive and VGG16: a later call may
+  # carry them instead, since the worlds, checkpoints and evaluations stay on the machine.
+  if prebuilt_weights "$pre/weights"; then export NOCTUA_WEIGHTS_DIR="$pre/weights"; fi
   export NCCL_NVLS_ENABLE=0 TORCH_SYMM_MEM_DISABLE_MULTICAST=1 NVSHMEM_DISABLE_NVLS=1
   R=(env NOCTUA_BIN="$pre/bin" bash "$root/tools/results/run.sh" --scale "$scale" --out "$res"
      --device "$device")
@@ -78,7 +79,8 @@ budget() {
   # The classical rows need only the CPU: one thread each, beside the trainings' loaders.
   classical=""
   if room "$(left)" "the classical rows"; then
-    OMP_NUM_THREADS=1 "${R[@]}" --phases eval --only surf,sift,orb,xfeat,xfeat-lighterglue --jobs 4 \
+    OMP_NUM_THREADS=1 "${R[@]}" --phases eval --jobs 4 \
+      --only surf,sift,orb,xfeat,xfeat-lighterglue,disk-lightglue,aliked-lightglue \
       --deadline-s "$(left)" > "$res/logs/classical.out" 2>&1 & classical=$!
   fi
 
@@ -134,8 +136,9 @@ budget() {
     log "training $rest for $t s each (in front of the trained FeatNet)" &&
     "${R[@]}" --phases train --only "$rest" --jobs 5 --train-seconds "$t" \
       --deadline-s "$(left)" | tail -n 8
-    room "$(left)" "evaluating every row" &&
-    "${R[@]}" --phases eval --jobs 8 --deadline-s "$(left)" | tail -n 4
+    # The learned rows only: the classical and pretrained ones are the background job's.
+    room "$(left)" "evaluating the learned rows" &&
+    "${R[@]}" --phases eval --only "$first,$rest" --jobs 8 --deadline-s "$(left)" | tail -n 4
     room "$(left)" "figures" && "${R[@]}" --phases figures --deadline-s "$(left)" | tail -n 3
   fi
   if [ -n "$classical" ]; then wait "$classical"; tail -n 3 "$res/logs/classical.out"; fi
