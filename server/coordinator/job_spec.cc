@@ -47,6 +47,7 @@ Status CheckJobPaths(const v1::JobSpec& spec, const JobPathRoots& roots) {
 
 StatusOr<v1::JobSpec> ValidateJobSpec(const v1::JobSpec& in, JobPlan* plan) {
   v1::JobSpec s = in;
+  s.DiscardUnknownFields();  // unbounded otherwise, and journaled with the spec
   using L = JobSpecLimits;
   const auto too_long = [](const char* field, size_t size, size_t limit) {
     return Bad(field, fmt::format("{} bytes, longer than the limit of {}", size, limit));
@@ -55,6 +56,9 @@ StatusOr<v1::JobSpec> ValidateJobSpec(const v1::JobSpec& in, JobPlan* plan) {
   if (s.model().size() > L::kModel) return too_long("model", s.model().size(), L::kModel);
   if (s.config_json().size() > L::kConfigJson) {
     return too_long("config_json", s.config_json().size(), L::kConfigJson);
+  }
+  if (s.model_options().size() > L::kModelOptions) {
+    return too_long("model_options", s.model_options().size(), L::kModelOptions);
   }
   if (s.data_path().size() > L::kPath) return too_long("data_path", s.data_path().size(), L::kPath);
   if (s.checkpoint_dir().size() > L::kPath) {

@@ -41,6 +41,7 @@ struct JobSpecLimits {
   static constexpr size_t kName = 128;
   static constexpr size_t kModel = 64;
   static constexpr size_t kConfigJson = 1 << 20;
+  static constexpr size_t kModelOptions = 64 << 10;  // a few paths and numbers
   static constexpr size_t kPath = 4096;  // data_path, checkpoint_dir (PATH_MAX)
   // One GetAssignment reply holds a rank's sample ids for the rest of an epoch (at most 4
   // bytes each as varints below 2^28, plus a few a step): a single rank's share of 4 million
@@ -51,7 +52,9 @@ struct JobSpecLimits {
   static constexpr int kNumStages = 8;
 };
 
-// Returns the effective spec (zeros replaced by the documented defaults) and its plan.
+// Returns the effective spec (zeros replaced by the documented defaults) and its plan. Fields
+// this coordinator does not know (a newer client's) are dropped, not journaled: the effective
+// spec the client gets back shows what was kept.
 StatusOr<v1::JobSpec> ValidateJobSpec(const v1::JobSpec& spec, JobPlan* plan);
 
 // Where a spec's paths may point (noctua-coordinator --data-root / --checkpoint-root): an

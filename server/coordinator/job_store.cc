@@ -586,7 +586,12 @@ std::vector<v1::JobStatus> JobStore::List(bool include_finished) {
   std::vector<v1::JobStatus> out;
   for (const std::string& id : job_order_) {
     const Job& job = *jobs_[id];
-    if (include_finished || !Terminal(job.state)) out.push_back(StatusOf(job));
+    if (!include_finished && Terminal(job.state)) continue;
+    out.push_back(StatusOf(job));
+    // A megabyte of config_json a job would let a few dozen jobs overflow one reply for
+    // every client: the list leaves the JSON fields out, Get has them.
+    out.back().mutable_spec()->clear_config_json();
+    out.back().mutable_spec()->clear_model_options();
   }
   return out;
 }

@@ -11,6 +11,7 @@
 #include <set>
 #include <thread>
 
+#include <google/protobuf/unknown_field_set.h>
 #include <gtest/gtest.h>
 
 #include "core/util/files.h"
@@ -151,6 +152,8 @@ TEST_F(JobStoreTest, MalformedSpecsNameTheField) {
       {[](v1::JobSpec* s) {
          s->set_config_json("{\"train\": {}}" + std::string(1 << 20, ' '));
        }, "spec.config_json"},
+      {[](v1::JobSpec* s) { s->set_model_options(std::string((64 << 10) + 1, 'o')); },
+       "spec.model_options"},
       {[](v1::JobSpec* s) { s->set_data_path("/" + std::string(4096, 'd')); }, "spec.data_path"},
       {[](v1::JobSpec* s) { s->set_checkpoint_dir("/" + std::string(4096, 'c')); },
        "spec.checkpoint_dir"},
@@ -176,6 +179,45 @@ TEST_F(JobStoreTest, MalformedSpecsNameTheField) {
 
 // The largest epoch a spec may ask for still gives a single rank an assignment that fits
 // one message (JobSpecLimits::kNumSamples).
+// A newer client's fields, which this coordinator cannot bound, are not journaled: 8 MiB of
+// them once made a spec that every restart had to read back.
+TEST_F(JobStoreTest, UnknownSpecFieldsAreDroppedBeforeJournaling) {
+  v1::JobSpec spec = Spec(1, 1);
+  spec.GetReflection()->MutableUnknownFields(&spec)->AddLengthDelimited(
+      999, std::string(8 << 20, 'u'));
+  ASSERT_GT(spec.ByteSizeLong(), size_t{8} << 20);
+  auto st = store_->Submit(spec);
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  EXPECT_LT(st->spec().ByteSizeLong(), size_t{4096});
+  EXPECT_EQ(st->spec().GetReflection()->GetUnknownFields(st->spec()).field_count(), 0);
+  Reopen();  // what the journal holds
+  auto back = store_->Get(st->job_id());
+  ASSERT_TRUE(back.ok());
+  EXPECT_LT(back->ByteSizeLong(), size_t{8192});
+  EXPECT_EQ(back->spec().name(), spec.name());
+}
+
+// List leaves the spec's JSON fields out (a few dozen jobs of a megabyte of config each
+// would otherwise overflow every client's reply); Get keeps them.
+TEST_F(JobStoreTest, ListLeavesTheSpecsJsonOutAndGetKeepsIt) {
+  v1::JobSpec spec = Spec(1, 1);
+  spec.set_config_json("{\"train\": {\"epochs\": 2, \"batch_size\": 8}}" +
+                       std::string(1000, ' '));
+  spec.set_model_options("{\"input_dim\": 3}");
+  auto st = store_->Submit(spec);
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  const std::vector<v1::JobStatus> listed = store_->List(true);
+  ASSERT_EQ(listed.size(), 1u);
+  EXPECT_EQ(listed[0].job_id(), st->job_id());
+  EXPECT_EQ(listed[0].spec().model(), spec.model());
+  EXPECT_TRUE(listed[0].spec().config_json().empty());
+  EXPECT_TRUE(listed[0].spec().model_options().empty());
+  auto got = store_->Get(st->job_id());
+  ASSERT_TRUE(got.ok());
+  EXPECT_EQ(got->spec().config_json(), spec.config_json());
+  EXPECT_EQ(got->spec().model_options(), spec.model_options());
+}
+
 TEST_F(JobStoreTest, TheLargestEpochsAssignmentFitsOneMessage) {
   const std::string job = Submit(Spec(1, 1, JobSpecLimits::kNumSamples, 8, 1));
   ASSERT_EQ(Join("a").outcome(), v1::JoinResponse::ASSIGNED);
