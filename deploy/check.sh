@@ -63,7 +63,7 @@ if kubectl kustomize --help > /dev/null 2>&1; then
   tmp="$(mktemp -d)"
   trap 'rm -rf "$tmp"' EXIT
   cp -r deploy/k8s "$tmp/"
-  for t in token worker-token localize-token; do echo "check-$t" > "$tmp/k8s/base/secrets/$t"; done
+  for t in token worker-token localize-token admin-token; do echo "check-$t" > "$tmp/k8s/base/secrets/$t"; done
   "$tmp/k8s/make-certs.sh" "$tmp/k8s/base/secrets/tls" > /dev/null
   for k in base training; do
     kubectl kustomize "$tmp/k8s/$k" > "$tmp/$k.yaml"

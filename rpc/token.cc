@@ -26,19 +26,19 @@ std::string Trim(std::string_view s) {
 
 }  // namespace
 
-StatusOr<std::string> LoadToken(const std::string& path) {
+StatusOr<std::string> LoadToken(const std::string& path, std::string_view flag) {
   if (path.empty()) {
     const char* env = std::getenv(kTokenEnvVar);
     return env ? Trim(env) : std::string();
   }
   StatusOr<std::string> text = ReadFileToString(path);
   if (!text.ok()) {
-    return InvalidArgumentError(fmt::format("--token-file {}: cannot read it ({})", path,
+    return InvalidArgumentError(fmt::format("{} {}: cannot read it ({})", flag, path,
                                             StatusCodeName(text.status().code())));
   }
   std::string token = Trim(*text);
   if (token.empty()) {
-    return InvalidArgumentError(fmt::format("--token-file {}: the file holds no token", path));
+    return InvalidArgumentError(fmt::format("{} {}: the file holds no token", flag, path));
   }
   return token;
 }

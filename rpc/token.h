@@ -27,9 +27,10 @@ namespace noctua {
 inline constexpr const char* kTokenEnvVar = "NOCTUA_TOKEN";
 
 // The token in `path` (surrounding whitespace trimmed), or, when `path` is empty, in
-// $NOCTUA_TOKEN; an empty string when neither is set. INVALID_ARGUMENT naming --token-file
-// when the file cannot be read or holds no token.
-StatusOr<std::string> LoadToken(const std::string& path);
+// $NOCTUA_TOKEN; an empty string when neither is set. INVALID_ARGUMENT naming `flag` (the
+// option that gave the path) when the file cannot be read or holds no token.
+StatusOr<std::string> LoadToken(const std::string& path,
+                                std::string_view flag = "--token-file");
 
 // 32 random bytes as 64 hex digits, from /dev/urandom.
 StatusOr<std::string> GenerateToken();

@@ -57,6 +57,7 @@ struct LocalizerFlags {
   std::string metrics_port_file;
   TlsFlags tls;  // --tls-cert, --tls-key
   std::string token_file;
+  std::string admin_token_file;
 };
 
 void AddLocalizerFlags(CLI::App* app, LocalizerFlags* f) {
@@ -124,8 +125,12 @@ void AddLocalizerFlags(CLI::App* app, LocalizerFlags* f) {
                   "Write the bound metrics port to this file (for scripts and tests)");
   AddServerTlsFlags(app, &f->tls);
   app->add_option("--token-file", f->token_file,
-                  "File holding a shared token; every call must then send 'authorization: "
-                  "Bearer <token>' (UNAUTHENTICATED otherwise); also enables ReloadModel");
+                  "File holding the robots' token; every localization, keyframe and model-info "
+                  "call must then send 'authorization: Bearer <token>' (UNAUTHENTICATED "
+                  "otherwise)");
+  app->add_option("--admin-token-file", f->admin_token_file,
+                  "File holding the admin token, the only one ReloadModel takes (disabled "
+                  "without it; SIGHUP reloads --checkpoint); must differ from --token-file's");
 }
 
 // TLS credentials, or null for plaintext (ServerShell's convention).
@@ -255,7 +260,7 @@ int Main(int argc, char** argv) {
                                   server_flags.max_message_mb, flags.max_image_mb, needed_mb)));
   }
 
-  TokenChecker auth;
+  LocalizerAuth auth;
   const bool loopback = server_flags.listen.rfind("127.", 0) == 0 ||
                         server_flags.listen.rfind("localhost:", 0) == 0 ||
                         server_flags.listen.rfind("[::1]:", 0) == 0;
@@ -263,10 +268,25 @@ int Main(int argc, char** argv) {
     spdlog::warn("listening on {} without --token-file: any client that reaches it may "
                  "localize and read the model's info", server_flags.listen);
   }
+  std::string localize_token, admin_token;
   if (!flags.token_file.empty()) {
-    StatusOr<TokenChecker> checker = TokenChecker::FromFile(flags.token_file);
-    if (!checker.ok()) return ReportFatal(kName, checker.status());
-    auth = *checker;
+    StatusOr<std::string> t = LoadToken(flags.token_file);
+    if (!t.ok()) return ReportFatal(kName, t.status());
+    localize_token = *t;
+    auth.localize = TokenChecker(localize_token, "localize");
+  }
+  if (!flags.admin_token_file.empty()) {
+    StatusOr<std::string> t = LoadToken(flags.admin_token_file, "--admin-token-file");
+    if (!t.ok()) return ReportFatal(kName, t.status());
+    admin_token = *t;
+    if (admin_token == localize_token) {
+      return ReportFatal(kName, InvalidArgumentError(
+          "--admin-token-file: the same token as --token-file's (a robot could then swap the "
+          "model)"));
+    }
+    auth.admin = TokenChecker(admin_token, "admin");
+    auth.admin.RecogniseOtherRole(localize_token, "localize");
+    auth.localize.RecogniseOtherRole(admin_token, "admin");
   }
   StatusOr<std::shared_ptr<grpc::ServerCredentials>> credentials = MakeCredentials(flags);
   if (!credentials.ok()) return ReportFatal(kName, credentials.status());
@@ -299,9 +319,11 @@ int Main(int argc, char** argv) {
     shell_up = true;
     shell.SetServing(false, service_names);  // no model loaded yet
   }
-  spdlog::info("max request message {} MiB (--max-image-mb {}), {} workers, queue {}{}{}",
+  spdlog::info("max request message {} MiB (--max-image-mb {}), {} workers, queue {}{}{}{}",
                server_flags.max_message_mb, flags.max_image_mb, flags.workers, flags.queue_size,
-               auth.enabled() ? ", token required" : "", *credentials ? ", TLS" : "");
+               auth.localize.enabled() ? ", token required" : "",
+               auth.admin.enabled() ? ", ReloadModel with the admin token" : "",
+               *credentials ? ", TLS" : "");
 
   MetricsHttpServer metrics_http([&metrics] { return metrics.RenderPrometheus(); });
   if (flags.metrics_port >= 0) {

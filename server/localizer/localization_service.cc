@@ -49,10 +49,11 @@ constexpr const char* kModelInfo = "noctua_localizer_model_info";
 }  // namespace
 
 LocalizationService::LocalizationService(LocalizationServiceOptions options, ModelHolder* models,
-                                         TokenChecker auth, MetricsRegistry* metrics)
+                                         LocalizerAuth auth, MetricsRegistry* metrics)
     : options_(std::move(options)),
       models_(models),
-      auth_(std::move(auth)),
+      auth_(std::move(auth.localize)),
+      admin_(std::move(auth.admin)),
       metrics_(metrics),
       cache_(options_.max_keyframes, options_.max_keyframe_bytes),
       queue_(options_.workers, options_.queue_capacity) {
@@ -427,12 +428,11 @@ grpc::ServerUnaryReactor* LocalizationService::ReloadModel(grpc::CallbackServerC
                                                            v1::ReloadModelResponse* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   const Clock::time_point start = Clock::now();
-  Status s = auth_.Check(*context);
-  if (s.ok() && !auth_.enabled()) {
-    s = PermissionDeniedError(
-        "ReloadModel is disabled on a server without --token-file (send SIGHUP to reload "
-        "--checkpoint instead)");
-  }
+  Status s = admin_.enabled()
+                 ? admin_.Check(*context)
+                 : PermissionDeniedError(
+                       "ReloadModel is disabled on a server without --admin-token-file (send "
+                       "SIGHUP to reload --checkpoint instead)");
   if (!s.ok()) {
     Finish(reactor, "ReloadModel", start, s);
     return reactor;

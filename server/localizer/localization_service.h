@@ -58,10 +58,19 @@ struct LocalizationServiceOptions {
   std::function<void(const LoadedModel&)> on_load;
 };
 
+// The localizer's two roles (rpc/token.h): the robots' token opens localization, keyframes
+// and GetModelInfo; the admin token opens ReloadModel alone, which is refused while no admin
+// token is set (SIGHUP reloads the --checkpoint instead). Each token is PERMISSION_DENIED on
+// the other role's RPCs, so a robot's credential cannot swap the served model.
+struct LocalizerAuth {
+  TokenChecker localize;  // no token: the localization RPCs are open
+  TokenChecker admin;     // no token: ReloadModel is disabled
+};
+
 class LocalizationService final : public v1::Localization::CallbackService {
  public:
   // `models` and `metrics` are not owned and must outlive the service.
-  LocalizationService(LocalizationServiceOptions options, ModelHolder* models, TokenChecker auth,
+  LocalizationService(LocalizationServiceOptions options, ModelHolder* models, LocalizerAuth auth,
                       MetricsRegistry* metrics);
   ~LocalizationService() override;
 
@@ -120,7 +129,8 @@ class LocalizationService final : public v1::Localization::CallbackService {
 
   const LocalizationServiceOptions options_;
   ModelHolder* const models_;
-  const TokenChecker auth_;
+  const TokenChecker auth_;   // the localize role
+  const TokenChecker admin_;  // ReloadModel
   MetricsRegistry* const metrics_;
   KeyframeCache cache_;
   WorkQueue queue_;

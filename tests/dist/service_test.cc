@@ -12,7 +12,9 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <set>
+#include <string>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -280,12 +282,13 @@ TEST(ServiceTest, SigtermMakesAWorkerLeaveAndTheJobContinues) {
   CheckResult(cluster, job, 1);
 }
 
-// The newest committed checkpoint is damaged on storage while no worker runs (one flipped
-// byte): the workers of the next round find its crc32 wrong, the coordinator sets it aside
-// (the job's status says so) and they restore the commit before it; the job then trains to
-// the same parameters as a single process replaying what was committed.
-TEST(ServiceTest, ADamagedNewestCheckpointIsSetAsideAndTrainingResumesFromTheOneBefore) {
-  Cluster cluster("badcheckpoint");
+// The newest committed checkpoint is damaged on storage while no worker runs (`damage` gets
+// its path and size): the workers of the next round find its crc32 wrong, the coordinator sets
+// it aside (the job's status says so) and they restore the commit before it; the job then
+// trains to the same parameters as a single process replaying what was committed.
+void DamageTheNewestCheckpointAndResume(
+    const std::string& name, const std::function<void(const std::string&, int64_t)>& damage) {
+  Cluster cluster(name);
   cluster.StartCoordinator();
   Job job;
   job.samples = 2000;
@@ -308,16 +311,7 @@ TEST(ServiceTest, ADamagedNewestCheckpointIsSetAsideAndTrainingResumesFromTheOne
     cluster.worker("w" + std::to_string(w))->Signal(SIGKILL);
     EXPECT_EQ(cluster.worker("w" + std::to_string(w))->Wait(10), 128 + SIGKILL);
   }
-  {
-    std::fstream f(bad.path(), std::ios::in | std::ios::out | std::ios::binary);
-    ASSERT_TRUE(f.good()) << bad.path();
-    f.seekg(bad.size_bytes() / 2);
-    char c = 0;
-    f.read(&c, 1);
-    c = static_cast<char>(c ^ 0x10);
-    f.seekp(bad.size_bytes() / 2);
-    f.write(&c, 1);
-  }
+  damage(bad.path(), bad.size_bytes());
   for (int w = 2; w < 4; ++w) cluster.StartWorker("w" + std::to_string(w), {"--job", *id});
 
   StatusOr<v1::JobStatus> st = cluster.WaitFor(*id, Ended, 150);
@@ -339,6 +333,28 @@ TEST(ServiceTest, ADamagedNewestCheckpointIsSetAsideAndTrainingResumesFromTheOne
   auto after = restore.upper_bound(frozen->round());
   ASSERT_NE(after, restore.end());
   EXPECT_EQ(after->second, bad.global_step() - job.checkpoint_every);
+}
+
+TEST(ServiceTest, AFlippedByteInTheNewestCheckpointSetsItAsideAndTrainingResumesBefore) {
+  DamageTheNewestCheckpointAndResume("badcheckpoint", [](const std::string& path, int64_t size) {
+    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+    ASSERT_TRUE(f.good()) << path;
+    f.seekg(size / 2);
+    char c = 0;
+    f.read(&c, 1);
+    c = static_cast<char>(c ^ 0x10);
+    f.seekp(size / 2);
+    f.write(&c, 1);
+  });
+}
+
+// Cut to half its size, as a full disk or a torn copy leaves it.
+TEST(ServiceTest, ATruncatedNewestCheckpointIsSetAsideAndTrainingResumesBefore) {
+  DamageTheNewestCheckpointAndResume("cutcheckpoint", [](const std::string& path, int64_t size) {
+    std::error_code ec;
+    std::filesystem::resize_file(path, static_cast<uintmax_t>(size / 2), ec);
+    ASSERT_FALSE(ec) << path << ": " << ec.message();
+  });
 }
 
 }  // namespace

@@ -11,7 +11,9 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -571,15 +573,15 @@ TEST(LocalizationServiceTest, ARequestPastItsTimeStopsMidwayAndFreesItsWorker) {
 }
 
 TEST(LocalizationServiceTest, HotReloadKeepsRunningRequestsAndRefusesBrokenCheckpoints) {
-  const std::string token = "reload-token-123";
+  const std::string token = "reload-token-123", admin = "admin-token-123";
   LocalizationServiceOptions options = ServiceHarness::DefaultOptions();
   options.model_dir = ::testing::TempDir();
-  ServiceHarness h(options, token);
+  ServiceHarness h(options, token, "sift", {1, 0}, admin);
   const v1::LocalizePairRequest good = PngRequest(MakeTestPair());
   auto reload = [&](const std::string& method, const std::string& checkpoint,
                     v1::ReloadModelResponse* response) {
     grpc::ClientContext ctx;
-    ctx.AddMetadata("authorization", "Bearer " + token);
+    ctx.AddMetadata("authorization", "Bearer " + admin);
     v1::ReloadModelRequest request;
     request.set_method(method);
     request.set_checkpoint(checkpoint);
@@ -628,7 +630,7 @@ TEST(LocalizationServiceTest, HotReloadKeepsRunningRequestsAndRefusesBrokenCheck
 // FAILED_PRECONDITION without being opened. The served model stays.
 TEST(LocalizationServiceTest, ReloadModelReadsOnlyRegularFilesInsideTheModelDirectory) {
   namespace fs = std::filesystem;
-  const std::string token = "reload-token-456";
+  const std::string token = "reload-token-456", admin = "admin-token-456";
   const std::string dir = ::testing::TempDir() + "/noctua_models";
   fs::remove_all(dir);
   fs::remove_all(dir + "-sibling");
@@ -641,10 +643,10 @@ TEST(LocalizationServiceTest, ReloadModelReadsOnlyRegularFilesInsideTheModelDire
   LocalizationServiceOptions options = ServiceHarness::DefaultOptions();
   options.model_dir = dir;
   options.max_checkpoint_bytes = 1024;
-  ServiceHarness h(options, token);
+  ServiceHarness h(options, token, "sift", {1, 0}, admin);
   const auto reload = [&](const std::string& checkpoint) {
     grpc::ClientContext ctx;
-    ctx.AddMetadata("authorization", "Bearer " + token);
+    ctx.AddMetadata("authorization", "Bearer " + admin);
     v1::ReloadModelRequest request;
     request.set_method("featnet");
     request.set_checkpoint(checkpoint);
@@ -667,9 +669,9 @@ TEST(LocalizationServiceTest, ReloadModelReadsOnlyRegularFilesInsideTheModelDire
   EXPECT_EQ(reload(dir + "/missing.ckpt").error_code(), grpc::StatusCode::NOT_FOUND);
 
   // Without --model-dir no named file is read at all; switching methods still works.
-  ServiceHarness closed(ServiceHarness::DefaultOptions(), token);
+  ServiceHarness closed(ServiceHarness::DefaultOptions(), token, "sift", {1, 0}, admin);
   grpc::ClientContext ctx;
-  ctx.AddMetadata("authorization", "Bearer " + token);
+  ctx.AddMetadata("authorization", "Bearer " + admin);
   v1::ReloadModelRequest request;
   request.set_method("featnet");
   request.set_checkpoint(dir + "/big.ckpt");
@@ -677,7 +679,7 @@ TEST(LocalizationServiceTest, ReloadModelReadsOnlyRegularFilesInsideTheModelDire
   EXPECT_EQ(closed.stub().ReloadModel(&ctx, request, &response).error_code(),
             grpc::StatusCode::PERMISSION_DENIED);
   grpc::ClientContext ctx2;
-  ctx2.AddMetadata("authorization", "Bearer " + token);
+  ctx2.AddMetadata("authorization", "Bearer " + admin);
   request.set_method("orb");
   request.clear_checkpoint();
   ASSERT_TRUE(closed.stub().ReloadModel(&ctx2, request, &response).ok());
@@ -707,7 +709,7 @@ TEST(LocalizationServiceTest, TheTokenIsEnforcedAndNeverEchoed) {
   EXPECT_EQ(h.RegisterKeyframe(good.source(), &reg).error_code(),
             grpc::StatusCode::UNAUTHENTICATED);
 
-  // Without a token the server refuses ReloadModel altogether.
+  // Without an admin token the server refuses ReloadModel altogether.
   ServiceHarness open_server;
   grpc::ClientContext reload_ctx;
   v1::ReloadModelRequest request;
@@ -718,6 +720,80 @@ TEST(LocalizationServiceTest, TheTokenIsEnforcedAndNeverEchoed) {
   EXPECT_TRUE(ConstantTimeEquals("abc", "abc"));
   EXPECT_FALSE(ConstantTimeEquals("abc", "abd"));
   EXPECT_FALSE(ConstantTimeEquals("abc", "abcd"));
+}
+
+// Every RPC of the service against every credential: none, a wrong one, the robots' and the
+// admin's. A robot's token opens the five localization RPCs and not ReloadModel; the admin
+// token opens ReloadModel alone; both are told apart from a stranger's (PERMISSION_DENIED
+// against UNAUTHENTICATED).
+TEST(LocalizationServiceTest, EachRpcTakesOnlyItsRolesToken) {
+  const std::string robot = "robot-token-5c1e", admin = "admin-token-77a0";
+  ServiceHarness h(ServiceHarness::DefaultOptions(), robot, "sift", {1, 0}, admin);
+  const v1::LocalizePairRequest good = PngRequest(MakeTestPair());
+  using Code = grpc::StatusCode;
+  using Rpc = std::function<grpc::Status(grpc::ClientContext*)>;
+  const std::vector<std::pair<std::string, Rpc>> rpcs = {
+      {"LocalizePair", [&](grpc::ClientContext* c) {
+         v1::LocalizePairResponse r;
+         return h.stub().LocalizePair(c, good, &r);
+       }},
+      {"LocalizeBatch", [&](grpc::ClientContext* c) {
+         v1::LocalizeBatchRequest req;
+         *req.add_requests() = good;
+         v1::LocalizeBatchResponse r;
+         return h.stub().LocalizeBatch(c, req, &r);
+       }},
+      {"RegisterKeyframe", [&](grpc::ClientContext* c) {
+         v1::RegisterKeyframeRequest req;
+         *req.mutable_keyframe() = good.source();
+         v1::RegisterKeyframeResponse r;
+         return h.stub().RegisterKeyframe(c, req, &r);
+       }},
+      {"UnregisterKeyframe", [&](grpc::ClientContext* c) {
+         v1::UnregisterKeyframeRequest req;
+         req.set_keyframe_id("kf-" + std::string(32, '0'));  // well formed, not registered
+         v1::UnregisterKeyframeResponse r;
+         return h.stub().UnregisterKeyframe(c, req, &r);
+       }},
+      {"GetModelInfo", [&](grpc::ClientContext* c) {
+         v1::ModelInfo r;
+         return h.stub().GetModelInfo(c, {}, &r);
+       }},
+      {"ReloadModel", [&](grpc::ClientContext* c) {
+         v1::ReloadModelRequest req;
+         req.set_method("sift");
+         v1::ReloadModelResponse r;
+         return h.stub().ReloadModel(c, req, &r);
+       }},
+  };
+  const auto call = [](const Rpc& rpc, const std::string& token) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+    if (!token.empty()) ctx.AddMetadata("authorization", "Bearer " + token);
+    return rpc(&ctx);
+  };
+  for (const auto& [name, rpc] : rpcs) {
+    const bool admin_rpc = name == "ReloadModel";
+    EXPECT_EQ(call(rpc, "").error_code(), Code::UNAUTHENTICATED) << name;
+    EXPECT_EQ(call(rpc, "robot-token-5c1f").error_code(), Code::UNAUTHENTICATED) << name;
+    const grpc::Status as_robot = call(rpc, robot);
+    const grpc::Status as_admin = call(rpc, admin);
+    if (admin_rpc) {
+      EXPECT_EQ(as_robot.error_code(), Code::PERMISSION_DENIED) << as_robot.error_message();
+      EXPECT_NE(as_robot.error_message().find("localize"), std::string::npos)
+          << as_robot.error_message();
+      EXPECT_TRUE(as_admin.ok()) << as_admin.error_message();
+    } else {
+      EXPECT_TRUE(as_robot.ok()) << name << ": " << as_robot.error_message();
+      EXPECT_EQ(as_admin.error_code(), Code::PERMISSION_DENIED) << name;
+      EXPECT_NE(as_admin.error_message().find("admin"), std::string::npos)
+          << as_admin.error_message();
+    }
+    for (const grpc::Status& s : {as_robot, as_admin}) {
+      EXPECT_EQ(s.error_message().find(robot), std::string::npos) << name;
+      EXPECT_EQ(s.error_message().find(admin), std::string::npos) << name;
+    }
+  }
 }
 
 TEST(LocalizationServiceTest, BatchesAnswerEachRequestInOrder) {

@@ -422,11 +422,12 @@ TEST(LocalizerBinaryTest, TlsAndTokenAreEnforcedAndTheTokenIsNeverLogged) {
                     "-addext subjectAltName=DNS:localhost,IP:127.0.0.1 -keyout " +
                     dir + "/key.pem -out " + dir + "/cert.pem");
   ASSERT_EQ(cert.exit_code, 0) << cert.output;
-  const std::string token = "tok-8d1f0e2a77";
+  const std::string token = "tok-8d1f0e2a77", admin = "adm-41c09e6b3d";
   ASSERT_TRUE(WriteFileAtomic(dir + "/token", token + "\n").ok());
+  ASSERT_TRUE(WriteFileAtomic(dir + "/admin-token", admin + "\n").ok());
   LocalizerProcess server({"--method", "sift", "--tls-cert", dir + "/cert.pem", "--tls-key",
-                    dir + "/key.pem", "--token-file", dir + "/token", "--model-dir", dir,
-                    "--log-level", "debug"});
+                    dir + "/key.pem", "--token-file", dir + "/token", "--admin-token-file",
+                    dir + "/admin-token", "--model-dir", dir, "--log-level", "debug"});
   ASSERT_GT(server.port(), 0) << server.log();
   const std::string cli = kBin + "/noctua --log-level warn" + Join(kRigSettings) + " localize" +
                           LocalizeArgs() + " --json --server " + server.address();
@@ -449,18 +450,23 @@ TEST(LocalizerBinaryTest, TlsAndTokenAreEnforcedAndTheTokenIsNeverLogged) {
   EXPECT_NE(plaintext.exit_code, 0);
   EXPECT_NE(plaintext.output.find("UNAVAILABLE"), std::string::npos) << plaintext.output;
 
-  // ReloadModel with the token: a broken checkpoint is refused and sift keeps serving.
+  // ReloadModel with the admin token (the robots' is PERMISSION_DENIED): a broken checkpoint
+  // is refused and sift keeps serving.
   grpc::SslCredentialsOptions ssl;
   ssl.pem_root_certs = *ReadFileToString(dir + "/cert.pem");
   auto stub = v1::Localization::NewStub(
       grpc::CreateChannel(server.address(), grpc::SslCredentials(ssl)));
   ASSERT_TRUE(WriteFileAtomic(dir + "/broken.ckpt", "NOCTUACK but truncated").ok());
-  grpc::ClientContext reload_ctx;
-  reload_ctx.AddMetadata("authorization", "Bearer " + token);
   v1::ReloadModelRequest reload;
   reload.set_method("featnet");
   reload.set_checkpoint(dir + "/broken.ckpt");
   v1::ReloadModelResponse reload_response;
+  grpc::ClientContext robot_ctx;
+  robot_ctx.AddMetadata("authorization", "Bearer " + token);
+  EXPECT_EQ(stub->ReloadModel(&robot_ctx, reload, &reload_response).error_code(),
+            grpc::StatusCode::PERMISSION_DENIED);
+  grpc::ClientContext reload_ctx;
+  reload_ctx.AddMetadata("authorization", "Bearer " + admin);
   grpc::Status s = stub->ReloadModel(&reload_ctx, reload, &reload_response);
   EXPECT_FALSE(s.ok());
   EXPECT_NE(s.error_message().find("broken.ckpt"), std::string::npos) << s.error_message();
@@ -473,7 +479,9 @@ TEST(LocalizerBinaryTest, TlsAndTokenAreEnforcedAndTheTokenIsNeverLogged) {
   const std::string log = server.log();
   EXPECT_NE(log.find("token required"), std::string::npos) << log;
   EXPECT_NE(log.find("model load refused"), std::string::npos) << log;
+  EXPECT_NE(log.find("ReloadModel with the admin token"), std::string::npos) << log;
   EXPECT_EQ(log.find(token), std::string::npos) << "the token leaked into the log";
+  EXPECT_EQ(log.find(admin), std::string::npos) << "the admin token leaked into the log";
 }
 
 }  // namespace

@@ -62,16 +62,22 @@ LocalizationServiceOptions ServiceHarness::DefaultOptions() {
 }
 
 ServiceHarness::ServiceHarness(LocalizationServiceOptions options, const std::string& token,
-                               const std::string& method, MatchBatcherOptions batching)
+                               const std::string& method, MatchBatcherOptions batching,
+                               const std::string& admin_token)
     : models_([gate = gate_](const LocalizerSpec& spec) -> StatusOr<std::unique_ptr<Localizer>> {
         NOCTUA_ASSIGN_OR_RETURN(std::unique_ptr<Localizer> inner,
                                 CreateLocalizer(spec, TestConfig()));
         return std::unique_ptr<Localizer>(std::make_unique<GatedLocalizer>(std::move(inner), gate));
       }, batching) {
   const int64_t max_message = options.limits.MaxMessageBytes();
-  service_ = std::make_unique<LocalizationService>(std::move(options), &models_,
-                                                   token.empty() ? TokenChecker()
-                                                                 : TokenChecker(token),
+  LocalizerAuth auth;
+  if (!token.empty()) auth.localize = TokenChecker(token, "localize");
+  if (!admin_token.empty()) {
+    auth.admin = TokenChecker(admin_token, "admin");
+    auth.admin.RecogniseOtherRole(token, "localize");
+    auth.localize.RecogniseOtherRole(admin_token, "admin");
+  }
+  service_ = std::make_unique<LocalizationService>(std::move(options), &models_, std::move(auth),
                                                    &metrics_);
   if (!method.empty()) {
     LocalizerSpec spec;

@@ -65,11 +65,13 @@ NoctuaConfig TestConfig();
 
 class ServiceHarness {
  public:
-  // Starts serving `method` (a classical one needs no checkpoint). `token` empty: no token.
-  // `batching` as ModelHolder takes it (max_batch 1: off).
+  // Starts serving `method` (a classical one needs no checkpoint). `token`: the localize
+  // role's, `admin_token` ReloadModel's (empty: none; without an admin token ReloadModel is
+  // refused). `batching` as ModelHolder takes it (max_batch 1: off).
   explicit ServiceHarness(LocalizationServiceOptions options = DefaultOptions(),
                           const std::string& token = "", const std::string& method = "sift",
-                          MatchBatcherOptions batching = {1, 0});
+                          MatchBatcherOptions batching = {1, 0},
+                          const std::string& admin_token = "");
   ~ServiceHarness();
 
   static LocalizationServiceOptions DefaultOptions();

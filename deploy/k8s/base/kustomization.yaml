@@ -25,6 +25,7 @@ secretGenerator:
       - token=secrets/token
       - worker-token=secrets/worker-token
       - localize-token=secrets/localize-token
+      - admin-token=secrets/admin-token
   # Mutual TLS (../make-certs.sh): the cluster CA and each pod's certificate; the CA key and
   # the operators' and robots' client certificate stay out of the cluster.
   - name: noctua-tls

@@ -2,8 +2,8 @@
 # scales by replicas; NOT_SERVING (not ready) until its model is loaded. Robots reach it over
 # mutual TLS (the client certificate of make-certs.sh) with the localize token; the probes ask
 # the plaintext health-only port 8081, which mirrors the main port's health. It serves the
-# checkpoint copied to /shared/models/joint.nck (docs/deploy.md); SIGHUP or ReloadModel
-# swap in a new one without a restart.
+# checkpoint copied to /shared/models/joint.nck (docs/deploy.md); SIGHUP or ReloadModel (the
+# operators' admin token; the robots' is refused) swap in a new one without a restart.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -43,6 +43,7 @@ spec:
             - --workers=4
             - --queue-size=64
             - --token-file=/etc/noctua/token/localize-token
+            - --admin-token-file=/etc/noctua/token/admin-token
             - --metrics-port=9102
             - --metrics-address=0.0.0.0
             - --tls-cert=/etc/noctua/tls/localizer.crt
@@ -111,6 +112,7 @@ spec:
             defaultMode: 0440
             items:
               - {key: localize-token, path: localize-token}
+              - {key: admin-token, path: admin-token}
         - name: tls
           secret:
             secretName: noctua-tls
