@@ -3,9 +3,7 @@
 #include <utility>
 
 #include <ATen/ATen.h>
-#include <fmt/format.h>
 
-#include "core/data/sha256.h"
 #include "core/localize/lightglue_matching.h"
 #include "core/localize/pretrained_features.h"
 #include "core/localize/sparse_localizer.h"
@@ -13,7 +11,6 @@
 #include "core/models/device_name.h"
 #include "core/models/lightglue.h"
 #include "core/models/tensor_checks.h"
-#include "core/util/files.h"
 
 namespace noctua {
 namespace {
@@ -68,20 +65,12 @@ StatusOr<std::unique_ptr<Localizer>> CreateAlikedLocalizer(const AlikedOptions& 
   const std::string glue_path =
       glue.weights.empty() ? DefaultAlikedLightGlueWeightsPath() : glue.weights;
   NOCTUA_ASSIGN_OR_RETURN(Aliked net, Aliked::Load(path, dev));
-  NOCTUA_ASSIGN_OR_RETURN(LightGlue lg, LightGlue::Load(glue_path, dev));
-  if (lg.architecture().input_dim != Aliked::kDescriptorDim) {
-    return InvalidArgumentError(fmt::format(
-        "{}: LightGlue for {}-d descriptors; ALIKED's are {}-d", glue_path,
-        lg.architecture().input_dim, Aliked::kDescriptorDim));
-  }
-  NOCTUA_ASSIGN_OR_RETURN(const std::string bytes, ReadFileToString(path));
-  NOCTUA_ASSIGN_OR_RETURN(const std::string glue_bytes, ReadFileToString(glue_path));
-  const std::string version =
-      fmt::format("aliked-lightglue@{}+{}", Sha256Hex(bytes).substr(0, 12),
-                  Sha256Hex(glue_bytes).substr(0, 12));
+  NOCTUA_ASSIGN_OR_RETURN(RowLightGlue lg, LoadRowLightGlue("aliked-lightglue", "ALIKED",
+                                                            Aliked::kDescriptorDim, path,
+                                                            glue_path, dev));
   return CreateSparseLocalizer(
-      std::make_unique<AlikedSparseFeatures>(std::move(net), options, std::move(lg), glue),
-      sgbm, min_depth, max_depth, version);
+      std::make_unique<AlikedSparseFeatures>(std::move(net), options, std::move(lg.glue), glue),
+      sgbm, min_depth, max_depth, lg.version);
 }
 
 }  // namespace noctua

@@ -1,11 +1,14 @@
 #include "core/localize/lightglue_matching.h"
 
 #include <cstdint>
+#include <utility>
 
 #include <ATen/ATen.h>
 #include <fmt/format.h>
 
+#include "core/data/sha256.h"
 #include "core/models/tensor_checks.h"
+#include "core/util/files.h"
 
 namespace noctua {
 namespace {
@@ -50,6 +53,22 @@ StatusOr<std::vector<FeatureMatch>> MatchWithLightGlue(const LightGlue& net,
     }
     return out;
   });
+}
+
+StatusOr<RowLightGlue> LoadRowLightGlue(std::string_view row, std::string_view network,
+                                        int64_t descriptor_dim, const std::string& net_path,
+                                        const std::string& glue_path, c10::Device device) {
+  NOCTUA_ASSIGN_OR_RETURN(LightGlue glue, LightGlue::Load(glue_path, device));
+  if (glue.architecture().input_dim != descriptor_dim) {
+    return InvalidArgumentError(fmt::format("{}: LightGlue for {}-d descriptors; {}'s are {}-d",
+                                            glue_path, glue.architecture().input_dim, network,
+                                            descriptor_dim));
+  }
+  NOCTUA_ASSIGN_OR_RETURN(const std::string net_bytes, ReadFileToString(net_path));
+  NOCTUA_ASSIGN_OR_RETURN(const std::string glue_bytes, ReadFileToString(glue_path));
+  std::string version = fmt::format("{}@{}+{}", row, Sha256Hex(net_bytes).substr(0, 12),
+                                    Sha256Hex(glue_bytes).substr(0, 12));
+  return RowLightGlue{std::move(glue), std::move(version)};
 }
 
 }  // namespace noctua
