@@ -468,8 +468,12 @@ grpc::ServerUnaryReactor* LocalizationService::ReloadModel(grpc::CallbackServerC
            AbortedError("another ReloadModel is loading a model; retry when it has finished"));
     return reactor;
   }
-  // Loading may take seconds: not on gRPC's callback thread.
+  // Loading may take seconds: not on gRPC's callback thread. One reload runs at a time, so
+  // the earlier reloads' threads are done (or finishing their answer): joined here, not kept
+  // with their stacks until shutdown.
   std::lock_guard<std::mutex> lock(admin_mu_);
+  for (std::thread& t : admin_threads_) t.join();
+  admin_threads_.clear();
   admin_threads_.emplace_back([this, spec, response, reactor, start,
                                previous = current ? current->localizer->model_version() : ""] {
     Status r = Reload(spec);

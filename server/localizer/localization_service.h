@@ -135,7 +135,7 @@ class LocalizationService final : public v1::Localization::CallbackService {
   KeyframeCache cache_;
   WorkQueue queue_;
   std::mutex admin_mu_;
-  std::vector<std::thread> admin_threads_;  // ReloadModel calls
+  std::vector<std::thread> admin_threads_;  // the last ReloadModel call's (joined by the next)
   std::atomic<bool> reloading_{false};      // one ReloadModel at a time
 };
 
