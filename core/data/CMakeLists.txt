@@ -11,7 +11,8 @@ add_library(noctua_data
   samples.cc
   sha256.cc
   manifest.cc
-  disparity.cc)
+  disparity.cc
+  sgbm.cc)
 target_link_libraries(noctua_data
   PUBLIC noctua_geometry noctua_util
   PRIVATE PNG::PNG JPEG::JPEG opencv_core opencv_calib3d nlohmann_json::nlohmann_json)

@@ -5,10 +5,10 @@
 
 #include <algorithm>
 #include <filesystem>
-#include <opencv2/calib3d.hpp>
-#include <opencv2/core.hpp>
+#include <vector>
 
 #include "core/data/image_codec.h"
+#include "core/data/sgbm.h"
 #include "core/data/sha256.h"
 #include "core/util/files.h"
 
@@ -23,26 +23,12 @@ StatusOr<FloatImage> ComputeDisparity(const Image& left, const Image& right, con
   }
   const Image gl = ToGrey(left), gr = ToGrey(right);
   FloatImage out(left.width(), left.height());
-  try {
-    const cv::Mat l(gl.height(), gl.width(), CV_8UC1, const_cast<uint8_t*>(gl.data()));
-    const cv::Mat r(gr.height(), gr.width(), CV_8UC1, const_cast<uint8_t*>(gr.data()));
-    cv::Ptr<cv::StereoSGBM> sgbm =
-        cv::StereoSGBM::create(o.min_disparity, o.num_disparities, o.block_size, o.p1, o.p2,
-                               o.disp12_max_diff, o.pre_filter_cap, o.uniqueness_ratio,
-                               o.speckle_window_size, o.speckle_range, cv::StereoSGBM::MODE_SGBM);
-    cv::Mat fixed;
-    sgbm->compute(l, r, fixed);
-    if (fixed.type() != CV_16S || fixed.rows != out.height() || fixed.cols != out.width()) {
-      return InternalError("StereoSGBM returned an unexpected matrix");
-    }
-    const float min_value = static_cast<float>(o.min_value);
-    for (int y = 0; y < out.height(); ++y) {
-      const int16_t* src = fixed.ptr<int16_t>(y);
-      float* dst = out.row(y);
-      for (int x = 0; x < out.width(); ++x) dst[x] = std::max(src[x] / 16.0f, min_value);
-    }
-  } catch (const cv::Exception& e) {
-    return InternalError(fmt::format("StereoSGBM: {}", e.what()));
+  std::vector<int16_t> fixed(out.size());
+  NOCTUA_RETURN_IF_ERROR(RunSgbm(gl.data(), gr.data(), gl.width(), gl.height(),
+                                 SgbmParametersOf(o), fixed.data()));
+  const float min_value = static_cast<float>(o.min_value);
+  for (size_t i = 0; i < fixed.size(); ++i) {
+    out.data()[i] = std::max(fixed[i] / 16.0f, min_value);
   }
   return out;
 }

@@ -13,7 +13,7 @@ add_library(noctua_features
   classical_localizer.cc)
 target_link_libraries(noctua_features
   PUBLIC noctua_geometry noctua_util Eigen3::Eigen opencv_core
-  PRIVATE opencv_imgproc opencv_calib3d opencv_features2d)
+  PRIVATE noctua_data opencv_imgproc opencv_calib3d opencv_features2d)
 target_include_directories(noctua_features SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 noctua_target_warnings(noctua_features)
 noctua_sanitizer_optimize(noctua_features)

@@ -1,7 +1,9 @@
 #include "core/features/classical_stereo.h"
 
-#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <string>
 
+#include "core/data/sgbm.h"
 #include "core/features/integral_image.h"
 
 namespace noctua {
@@ -14,13 +16,12 @@ StatusOr<cv::Mat> ComputeClassicalDisparity(const cv::Mat& left, const cv::Mat& 
   }
   NOCTUA_ASSIGN_OR_RETURN(cv::Mat l8, ToGrey8(left));
   NOCTUA_ASSIGN_OR_RETURN(cv::Mat r8, ToGrey8(right));
+  if (!l8.isContinuous()) l8 = l8.clone();
+  if (!r8.isContinuous()) r8 = r8.clone();
+  cv::Mat raw(l8.size(), CV_16SC1);  // 16 x disparity
+  NOCTUA_RETURN_IF_ERROR(RunSgbm(l8.ptr<uint8_t>(), r8.ptr<uint8_t>(), l8.cols, l8.rows,
+                                 SgbmParametersOf(options), raw.ptr<int16_t>()));
   try {
-    cv::Ptr<cv::StereoSGBM> sgbm = cv::StereoSGBM::create(
-        options.min_disparity, options.num_disparities, options.block_size, options.p1, options.p2,
-        options.disp12_max_diff, options.pre_filter_cap, options.uniqueness_ratio,
-        options.speckle_window_size, options.speckle_range, cv::StereoSGBM::MODE_SGBM);
-    cv::Mat raw;
-    sgbm->compute(l8, r8, raw);  // CV_16S, 16 x disparity
     cv::Mat disparity;
     raw.convertTo(disparity, CV_32F, 1.0 / 16.0);
     cv::max(disparity, options.min_value, disparity);

@@ -6,6 +6,7 @@ noctua_add_test(data_test
     utias_layout_test.cc
     samples_test.cc
     disparity_test.cc
+    sgbm_test.cc
   LIBS noctua_data opencv_imgproc)
 
 if(NOCTUA_WITH_TORCH)

@@ -47,10 +47,9 @@ if(TARGET noctua_localize)
   set_tests_properties(localize_python_client PROPERTIES TIMEOUT 300)
 endif()
 
-# The libFuzzer target for request decoding and validation. It is built only in the clang
-# configuration that tools/fuzz-localize.sh makes (-DNOCTUA_FUZZ=ON, everything instrumented);
-# the regular build registers a CTest test that runs that script for 30 s. Without clang++
-# the test is not registered here, and the script itself fails loudly (never skips).
+# The libFuzzer target for request decoding and validation. It is built only in a clang
+# configuration with -DNOCTUA_FUZZ=ON (tools/test.sh's sanitizer tree, or the one that
+# tools/fuzz-localize.sh makes); the script fails loudly without clang++ (never skips).
 option(NOCTUA_FUZZ "Build the libFuzzer targets (clang only; see tools/fuzz-localize.sh)" OFF)
 if(NOCTUA_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
