@@ -7,7 +7,8 @@
 #      when a kubectl with kustomize is installed, both kustomizations also render;
 #   3. both Dockerfiles use only what dockerfile_chroot.py runs, their COPY sources exist;
 #   4. shellcheck passes on every shell script in deploy/, tools/ and the sbatch script;
-#   5. the Slurm script trains a toy job on loopback with a stand-in srun (slurm/test);
+#   5. the Slurm script serves mutual TLS and trains a toy job on loopback with a stand-in
+#      srun (slurm/test);
 #   6. the manifests' mutual TLS on loopback: make-certs.sh's certificates, the coordinator
 #      with coordinator.yaml's args, the probes' plaintext health port (k8s/test).
 # A missing tool is a failure, not a skip (tools/install-deps.sh installs them).

@@ -30,6 +30,12 @@
 #   NOCTUA_MIN_WORKERS  fewest workers a round starts with [all tasks]
 #   NOCTUA_PORT      coordinator port [50051; 0 = any free port]
 #   NOCTUA_BIND      coordinator listen address [0.0.0.0]
+#   NOCTUA_TLS_DIR   mutual TLS, the production setting (docs/deploy.md): a directory holding
+#                    deploy/k8s/make-certs.sh's ca.crt, coordinator.crt/.key, worker.crt/.key
+#                    and client.crt/.key, readable on every node [unset: plaintext, with a
+#                    warning; the role tokens are checked either way]
+#   NOCTUA_DATA_ROOT directory a job's data must lie in [dirname of NOCTUA_DATA, else
+#                    anywhere]; checkpoints must lie in NOCTUA_SHARED/checkpoints
 #   NOCTUA_DEVICE, NOCTUA_WORKER_HOST, NOCTUA_WORKER_ARGS, NOCTUA_WORKER_RESTARTS:
 #                    see worker-task.sh
 set -euo pipefail
@@ -55,9 +61,32 @@ logs="$shared/logs/$job_key"
 export MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=68719476736
 say() { echo "[noctua-train $(date +%T)] $*"; }
 
+# Mutual TLS: the coordinator serves only callers with a certificate of the cluster's CA;
+# this script's `noctua job` calls present client.crt, the workers worker.crt
+# (worker-task.sh). Certificates name the coordinator noctua-coordinator whatever the node.
+coord_tls=(); client_tls=()
+tls="${NOCTUA_TLS_DIR:-}"
+if [ -n "$tls" ]; then
+  for f in ca.crt coordinator.crt coordinator.key worker.crt worker.key client.crt client.key; do
+    [ -r "$tls/$f" ] ||
+      { echo "noctua-train: $tls/$f missing or unreadable (deploy/k8s/make-certs.sh $tls)" >&2; exit 1; }
+  done
+  coord_tls=(--tls-cert "$tls/coordinator.crt" --tls-key "$tls/coordinator.key"
+             --tls-client-ca "$tls/ca.crt")
+  client_tls=(--tls-ca "$tls/ca.crt" --tls-client-cert "$tls/client.crt"
+              --tls-client-key "$tls/client.key" --tls-server-name noctua-coordinator)
+  export NOCTUA_TLS_DIR="$tls"
+fi
+# Confine what a job may name to the allocation's storage (docs/distributed.md, "Security").
+roots=(--checkpoint-root "$shared/checkpoints")
+data_root="${NOCTUA_DATA_ROOT:-}"
+if [ -z "$data_root" ] && [ -n "${NOCTUA_DATA:-}" ]; then data_root="$(dirname "$NOCTUA_DATA")"; fi
+[ -n "$data_root" ] && roots+=(--data-root "$data_root")
+
 mapfile -t nodes < <(scontrol show hostnames "$SLURM_JOB_NODELIST")
 head="${nodes[0]}"
 say "job $job_key (restart ${SLURM_RESTART_COUNT:-0}): ${#nodes[@]} node(s), $ntasks worker task(s), coordinator on $head"
+[ -n "$tls" ] || say "warning: no NOCTUA_TLS_DIR: the coordinator serves plaintext (tokens only)"
 
 coord_pid=""; workers_pid=""; watch_pid=""
 stop() {  # stop the steps: workers first (they finish their step and leave), then the coordinator
@@ -87,7 +116,7 @@ srun --nodes=1 --ntasks=1 --nodelist="$head" --overlap --cpus-per-task=1 --gres=
   --kill-on-bad-exit=0 \
   "$bin/noctua-coordinator" --listen "${NOCTUA_BIND:-0.0.0.0}:${NOCTUA_PORT:-50051}" \
     --port-file "$shared/coordinator.port" --state-dir "$shared/state" \
-    > "$logs/coordinator.log" 2>&1 &
+    "${coord_tls[@]}" "${roots[@]}" > "$logs/coordinator.log" 2>&1 &
 coord_pid=$!
 for _ in $(seq 1 600); do
   [ -s "$shared/coordinator.port" ] && [ -s "$shared/state/worker-token" ] && break
@@ -101,7 +130,8 @@ export NOCTUA_COORDINATOR
 # job` calls, the worker token for the workers (worker-task.sh).
 export NOCTUA_TOKEN_FILE="$shared/state/token"
 export NOCTUA_WORKER_TOKEN_FILE="$shared/state/worker-token"
-J=("$bin/noctua" job --coordinator "$NOCTUA_COORDINATOR" --token-file "$NOCTUA_TOKEN_FILE")
+J=("$bin/noctua" job --coordinator "$NOCTUA_COORDINATOR" --token-file "$NOCTUA_TOKEN_FILE"
+   "${client_tls[@]}")
 say "coordinator at $NOCTUA_COORDINATOR"
 
 # ---- the job: submitted once, found again after a requeue ---------------------------------
@@ -125,7 +155,7 @@ else
   # shellcheck disable=SC2206  # NOCTUA_SUBMIT_ARGS is a list of flags
   extra=(${NOCTUA_SUBMIT_ARGS:---checkpoint-every 500})
   job=$("$bin/noctua" "${cfg[@]}" job --coordinator "$NOCTUA_COORDINATOR" \
-          --token-file "$NOCTUA_TOKEN_FILE" submit --name "slurm-$job_key" \
+          --token-file "$NOCTUA_TOKEN_FILE" "${client_tls[@]}" submit --name "slurm-$job_key" \
           --model "${NOCTUA_MODEL:-joint}" "${data[@]}" --samples "${NOCTUA_SAMPLES:-20000}" \
           --checkpoint-dir "$shared/checkpoints" --min-workers "${NOCTUA_MIN_WORKERS:-$ntasks}" \
           --max-workers "$ntasks" "${extra[@]}")

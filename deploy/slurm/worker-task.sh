@@ -11,6 +11,7 @@
 #   NOCTUA_WORKER_THREADS [SLURM_CPUS_PER_TASK]
 #   NOCTUA_WORKER_ARGS   more noctua-worker flags (e.g. --bucket-mb 50)
 #   NOCTUA_WORKER_RESTARTS [3]; NOCTUA_LOG_DIR [$NOCTUA_SHARED/logs/$SLURM_JOB_ID]
+#   NOCTUA_TLS_DIR       mutual TLS to the coordinator with its ca.crt and worker.crt/.key
 set -euo pipefail
 rank="${SLURM_PROCID:?not an srun task}"
 local_id="${SLURM_LOCALID:-0}"
@@ -27,6 +28,10 @@ workdir="${TMPDIR:-/tmp}/noctua-worker-${SLURM_JOB_ID:-local}-$rank"
 mkdir -p "$logs" "$workdir"
 # shellcheck disable=SC2206  # a list of flags
 extra=(${NOCTUA_WORKER_ARGS:-})
+if [ -n "${NOCTUA_TLS_DIR:-}" ]; then
+  extra+=(--tls-ca "$NOCTUA_TLS_DIR/ca.crt" --tls-client-cert "$NOCTUA_TLS_DIR/worker.crt"
+          --tls-client-key "$NOCTUA_TLS_DIR/worker.key" --tls-server-name noctua-coordinator)
+fi
 child=""
 trap '[ -n "$child" ] && kill -TERM "$child" 2>/dev/null; stopping=1' TERM INT
 stopping=0

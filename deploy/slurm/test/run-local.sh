@@ -7,6 +7,10 @@
 #   2. the requeued run (same shared directory) must restart the coordinator from its journal,
 #      resume the same job from the checkpoint and finish it: SUCCEEDED, every step trained;
 #   3. a third run must see the job succeeded and submit nothing.
+# Every run serves mutual TLS (NOCTUA_TLS_DIR, certificates from deploy/k8s/make-certs.sh).
+# First, a run of its own (another job id and shared directory) whose job waits for workers
+# that never come (they exit at a bad flag): its coordinator must refuse a caller without a client certificate, a
+# plaintext one, and a job whose checkpoint directory lies outside the allocation's storage.
 # After each run no process the stand-in srun started may be left.
 #   run-local.sh <bin dir>
 set -euo pipefail
@@ -28,11 +32,12 @@ cleanup() {
 }
 trap cleanup EXIT
 say() { echo "[slurm-test $(date +%T)] $*"; }
-fail() { echo "slurm-test: $*" >&2; tail -n 30 "$tmp"/run*.log "$tmp"/shared/logs/*/*.log >&2 || true; exit 1; }
+fail() { echo "slurm-test: $*" >&2; tail -n 30 "$tmp"/run*.log "$tmp"/shared*/logs/*/*.log >&2 || true; exit 1; }
 
 samples=2048 batch=16 epochs=3
 steps=$(( epochs * ((samples + batch - 1) / batch) ))
 mkdir -p "$tmp/slurm" "$tmp/shared"
+"$here/../../k8s/make-certs.sh" "$tmp/tls" > /dev/null
 export PATH="$here:$PATH" FAKE_SLURM_DIR="$tmp/slurm"
 export SLURM_JOB_ID=4242 SLURM_JOB_NODELIST=localhost SLURM_NNODES=1 SLURM_NTASKS=2 \
        SLURM_NTASKS_PER_NODE=2 SLURM_CPUS_PER_TASK=1 SLURM_SUBMIT_DIR="$tmp"
@@ -40,7 +45,8 @@ export NOCTUA_SHARED="$tmp/shared" NOCTUA_BIN="$bin" NOCTUA_DEPLOY="$here/.." \
        NOCTUA_MODEL=toy-regression NOCTUA_SAMPLES=$samples NOCTUA_PORT=0 \
        NOCTUA_BIND=127.0.0.1 NOCTUA_WORKER_HOST=127.0.0.1 NOCTUA_DEVICE=cpu \
        NOCTUA_SET="train.epochs=$epochs train.batch_size=$batch train.seed=3" \
-       NOCTUA_SUBMIT_ARGS="--checkpoint-every 20 --rendezvous-grace 0.5"
+       NOCTUA_SUBMIT_ARGS="--checkpoint-every 20 --rendezvous-grace 0.5" \
+       NOCTUA_TLS_DIR="$tmp/tls"
 
 no_leftovers() {
   local live=0
@@ -49,6 +55,40 @@ no_leftovers() {
   done < "$tmp/slurm/pids"
   [ "$live" = 0 ] || fail "processes left after $1"
 }
+
+# ---- 0: who may call, and where a job may write --------------------------------------------
+say "run 0: mutual TLS and confined paths"
+mkdir -p "$tmp/shared0"
+SLURM_JOB_ID=4241 NOCTUA_SHARED="$tmp/shared0" NOCTUA_WORKER_ARGS=--not-a-flag \
+  NOCTUA_WORKER_RESTARTS=0 \
+  bash "$here/../noctua-train.sbatch" > "$tmp/run0.log" 2>&1 &
+script_pid=$!
+for _ in $(seq 1 300); do
+  grep -q "submitted" "$tmp/run0.log" && break
+  kill -0 "$script_pid" 2>/dev/null || fail "run 0 ended before submitting"
+  sleep 0.1
+done
+grep -q "submitted" "$tmp/run0.log" || fail "run 0 submitted no job in 30 s"
+C=("$bin/noctua" job --coordinator "localhost:$(cat "$tmp/shared0/coordinator.port")"
+   --token-file "$tmp/shared0/state/token" --timeout 5)
+T=(--tls-ca "$tmp/tls/ca.crt" --tls-server-name noctua-coordinator)
+M=(--tls-client-cert "$tmp/tls/client.crt" --tls-client-key "$tmp/tls/client.key")
+"${C[@]}" "${T[@]}" "${M[@]}" list > /dev/null 2> "$tmp/err" ||
+  fail "run 0: the operator's client certificate was refused: $(cat "$tmp/err")"
+if "${C[@]}" "${T[@]}" "${M[@]}" submit --name escape --model toy-regression --samples 64 \
+     --checkpoint-dir / > /dev/null 2> "$tmp/err"; then
+  fail "run 0: a job checkpointing to / was accepted"
+fi
+grep -q "checkpoint" "$tmp/err" || fail "run 0: the refusal does not name the checkpoint: $(cat "$tmp/err")"
+if "${C[@]}" list > /dev/null 2>&1; then fail "run 0: the coordinator answered plaintext"; fi
+if "${C[@]}" "${T[@]}" list > /dev/null 2>&1; then
+  fail "run 0: the coordinator answered a caller without a client certificate"
+fi
+kill -TERM "$script_pid"
+wait "$script_pid" || true
+script_pid=""
+no_leftovers "run 0"
+say "run 0: only callers with a certificate of the CA are served; / is refused for checkpoints"
 
 # ---- 1: time-limit warning -> requeue ----------------------------------------------------
 say "run 1: train, USR1 after the first checkpoint"
