@@ -48,15 +48,17 @@ room() {  # room SECONDS WHAT
 }
 log() { echo "== $(date +%T) [$(elapsed) s] $*"; }
 rows() { echo $(( $(tr -cd , <<< "$1" | wc -c) + 1 )); }  # rows LIST: how many in a comma list
-# budget REQUESTED RESERVE: the training seconds to ask for: without a request, what the
-# deadline leaves after RESERVE seconds (for the evaluations); a request is capped 40 s short
-# of the deadline, for a training's start-up (about 10 s), its last step and its checkpoint:
-# else run.sh's deadline kills it before its final checkpoint (2026-12-21: all three rows of a
-# first call, which then resumed from their last periodic checkpoint).
+# budget REQUESTED RESERVE: the training seconds to ask for: what the deadline leaves after
+# RESERVE seconds (for the evaluations) and 40 more (a training's start-up, about 10 s, its
+# last step and its checkpoint), or REQUESTED where that is less. A request was once capped
+# only 40 s short of the deadline: on a card whose start and rendering took longer than
+# planned (an H100, 2026-12-25: 153 s) the two rows trained 340 s each and their evaluation
+# found -1 s left and was skipped, losing the call's results. Before that, run.sh's
+# deadline killed all three rows of a first call before their final checkpoints
+# (2026-12-21).
 budget() {
-  if [ -z "$1" ]; then echo $(( $(left) - $2 )); return; fi
-  local cap=$(( $(left) - 40 ))
-  if [ "$1" -gt "$cap" ]; then echo "$cap"; else echo "$1"; fi
+  local cap=$(( $(left) - $2 - 40 ))
+  if [ -z "$1" ] || [ "$1" -gt "$cap" ]; then echo "$cap"; else echo "$1"; fi
 }
 
 {
