@@ -68,8 +68,10 @@ coord_tls=(); client_tls=()
 tls="${NOCTUA_TLS_DIR:-}"
 if [ -n "$tls" ]; then
   for f in ca.crt coordinator.crt coordinator.key worker.crt worker.key client.crt client.key; do
-    [ -r "$tls/$f" ] ||
-      { echo "noctua-train: $tls/$f missing or unreadable (deploy/k8s/make-certs.sh $tls)" >&2; exit 1; }
+    [ -r "$tls/$f" ] || {
+      echo "noctua-train: $tls/$f missing or unreadable (deploy/k8s/make-certs.sh $tls)" >&2
+      exit 1
+    }
   done
   coord_tls=(--tls-cert "$tls/coordinator.crt" --tls-key "$tls/coordinator.key"
              --tls-client-ca "$tls/ca.crt")

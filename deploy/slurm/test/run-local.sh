@@ -9,8 +9,9 @@
 #   3. a third run must see the job succeeded and submit nothing.
 # Every run serves mutual TLS (NOCTUA_TLS_DIR, certificates from deploy/k8s/make-certs.sh).
 # First, a run of its own (another job id and shared directory) whose job waits for workers
-# that never come (they exit at a bad flag): its coordinator must refuse a caller without a client certificate, a
-# plaintext one, and a job whose checkpoint directory lies outside the allocation's storage.
+# that never come (they exit at a bad flag): its coordinator must refuse a caller without a
+# client certificate, a plaintext one, and a job whose checkpoint directory lies outside the
+# allocation's storage.
 # After each run no process the stand-in srun started may be left.
 #   run-local.sh <bin dir>
 set -euo pipefail
@@ -32,7 +33,11 @@ cleanup() {
 }
 trap cleanup EXIT
 say() { echo "[slurm-test $(date +%T)] $*"; }
-fail() { echo "slurm-test: $*" >&2; tail -n 30 "$tmp"/run*.log "$tmp"/shared*/logs/*/*.log >&2 || true; exit 1; }
+fail() {
+  echo "slurm-test: $*" >&2
+  tail -n 30 "$tmp"/run*.log "$tmp"/shared*/logs/*/*.log >&2 || true
+  exit 1
+}
 
 samples=2048 batch=16 epochs=3
 steps=$(( epochs * ((samples + batch - 1) / batch) ))
@@ -79,7 +84,8 @@ if "${C[@]}" "${T[@]}" "${M[@]}" submit --name escape --model toy-regression --s
      --checkpoint-dir / > /dev/null 2> "$tmp/err"; then
   fail "run 0: a job checkpointing to / was accepted"
 fi
-grep -q "checkpoint" "$tmp/err" || fail "run 0: the refusal does not name the checkpoint: $(cat "$tmp/err")"
+grep -q "checkpoint" "$tmp/err" ||
+  fail "run 0: the refusal does not name the checkpoint: $(cat "$tmp/err")"
 if "${C[@]}" list > /dev/null 2>&1; then fail "run 0: the coordinator answered plaintext"; fi
 if "${C[@]}" "${T[@]}" list > /dev/null 2>&1; then
   fail "run 0: the coordinator answered a caller without a client certificate"
