@@ -27,7 +27,8 @@ struct Pair {
 Pair MakePair() {
   std::mt19937 rng(7);
   std::uniform_int_distribution<int> noise(0, 255);
-  const int wide = kWidth + 32;
+  // Room for the 24-column offset and the largest shift, 21 px, right of the last column.
+  const int wide = kWidth + 48;
   std::vector<float> raw(static_cast<size_t>(wide) * kHeight);
   for (float& v : raw) v = static_cast<float>(noise(rng));
   std::vector<float> smooth(raw.size());
